@@ -1,0 +1,1 @@
+"""The ``pgpose`` command-line interface (installed as :mod:`pgpose.cli`)."""

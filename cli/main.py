@@ -1,0 +1,72 @@
+"""Entry point of the ``pgpose`` command.
+
+Each sub-command lives in its own module of this package and exposes ``register(app)``. The
+:func:`main` wrapper turns every :class:`~pgpose.errors.PgposeError` into one line on stderr and
+exit code 2 (1 is reserved for "ran, but nothing could be estimated"), never a traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+import typer
+
+from pgpose.errors import PgposeError
+
+#: Sub-command modules, in the order ``pgpose --help`` lists them.
+COMMAND_MODULES = [
+    "pgpose.cli.plugins",
+    "pgpose.cli.variants",
+]
+
+app = typer.Typer(
+    name="pgpose",
+    help="Model-free 6D pose estimation of low-texture objects with planar Gaussian splatting.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="rich",
+)
+
+for _mod in COMMAND_MODULES:
+    importlib.import_module(_mod).register(app)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the process exit code."""
+    try:
+        rv = app(args=argv, standalone_mode=False)
+        if isinstance(rv, int):
+            return rv
+    except PgposeError as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        return 2
+    except KeyboardInterrupt:
+        typer.secho("interrupted; re-run the same command to continue where it stopped", fg="yellow", err=True)
+        return 130
+    except typer.Exit as e:
+        return e.exit_code
+    except Exception as e:  # click usage errors and the like
+        import click
+
+        if isinstance(e, click.exceptions.ClickException):
+            e.show()
+            return e.exit_code
+        if isinstance(e, click.exceptions.Abort):
+            return 130
+        if os.environ.get("PGPOSE_DEBUG"):
+            raise
+        typer.secho(f"internal error: {type(e).__name__}: {e} (set PGPOSE_DEBUG=1 for a traceback)", fg="red", err=True)
+        return 3
+    return 0
+
+
+def run() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

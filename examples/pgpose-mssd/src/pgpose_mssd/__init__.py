@@ -1,0 +1,1 @@
+"""Example third-party pgpose plugin: the MSSD pose error metric."""

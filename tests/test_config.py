@@ -1,0 +1,54 @@
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import pytest
+
+from pgpose import config
+from pgpose.config import cfg_field
+from pgpose.errors import ConfigError
+
+
+@dataclass
+class Inner:
+    k: int = cfg_field(3, "neighbours")
+
+
+@dataclass
+class Outer:
+    lr: float = cfg_field(1e-3, "learning rate")
+    use: bool = cfg_field(True, "switch")
+    mode: Literal["a", "b"] = cfg_field("a", "mode")
+    maybe: float | None = cfg_field(None, "optional")
+    inner: Inner = cfg_field(Inner(), "nested")
+    sizes: list[int] = cfg_field([1, 2], "sizes")
+
+
+def test_coercion() -> None:
+    c = config.from_dict(Outer, {"lr": "0.5", "use": "off", "mode": "b", "maybe": "2", "inner": {"k": "7"}, "sizes": "[3,4]"})
+    assert c.lr == 0.5 and c.use is False and c.mode == "b" and c.maybe == 2.0 and c.inner.k == 7 and c.sizes == [3, 4]
+    assert config.from_dict(Outer, {"maybe": "none"}).maybe is None
+
+
+def test_errors() -> None:
+    with pytest.raises(ConfigError, match="expected one of"):
+        config.from_dict(Outer, {"mode": "c"})
+    with pytest.raises(ConfigError, match="true/false"):
+        config.from_dict(Outer, {"use": "maybe"})
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        config.parse_override("novalue")
+
+
+def test_to_dict_and_describe() -> None:
+    d = config.to_dict(Outer())
+    assert d["inner"] == {"k": 3} and d["sizes"] == [1, 2]
+    names = [row[0] for row in config.describe(Outer)]
+    assert names == ["lr", "use", "mode", "maybe", "inner", "sizes"]
+    assert all(row[3] for row in config.describe(Outer))
+
+
+def test_mutable_defaults_are_fresh() -> None:
+    a, b = Outer(), Outer()
+    a.sizes.append(9)
+    assert b.sizes == [1, 2]

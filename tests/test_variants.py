@@ -1,0 +1,88 @@
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import pytest
+
+from pgpose import registry, variants
+from pgpose.config import cfg_field
+from pgpose.errors import ConfigError, UnknownComponentError
+from pgpose.registry import Registry
+
+
+@dataclass
+class ReprCfg:
+    coplanarity_weight: float = cfg_field(1.0, "lambda_plane")
+    iterations: int = cfg_field(100, "steps")
+
+
+@dataclass
+class InitCfg:
+    features: str = cfg_field("learned", "correspondence source")
+
+
+@pytest.fixture
+def fake_registry(monkeypatch: pytest.MonkeyPatch) -> Registry:
+    r = Registry(builtin_modules=[], entry_point_group=None)
+    for kind, name, cfg in [
+        ("representation", "pgs", ReprCfg),
+        ("representation", "vanilla", ReprCfg),
+        ("initializer", "pnp", InitCfg),
+        ("initializer", "retrieval", None),
+        ("refiner", "gs", None),
+        ("refiner", "none", None),
+        ("segmenter", "dataset", None),
+        ("segmenter", "box-grabcut", None),
+        ("rasterizer", "auto", None),
+    ]:
+        r.register(kind, name, config=cfg)(type(name, (), {"__init__": lambda self, c=None: None}))
+    monkeypatch.setattr(registry, "make_config", r.make_config)
+    monkeypatch.setattr(registry, "build", r.build)
+    return r
+
+
+def test_named_rows_exist() -> None:
+    assert set(variants.ABLATION_ROWS) <= set(variants.NAMED)
+    for row in ["full", "no-planar", "no-coplanarity", "no-pnp", "no-refiner"]:
+        assert row in variants.NAMED
+
+
+def test_no_coplanarity_equals_composite_with_override(fake_registry: Registry) -> None:
+    a = variants.resolve("no-coplanarity")
+    b = variants.resolve("pgs+pnp+gs", ["representation.coplanarity_weight=0"])
+    assert a.components == b.components and a.configs == b.configs
+    assert a.configs["representation"]["coplanarity_weight"] == 0.0
+    assert variants.resolve("full").configs["representation"]["coplanarity_weight"] == 1.0
+
+
+def test_components_and_slot_swap(fake_registry: Registry) -> None:
+    v = variants.resolve("vanilla+retrieval+none")
+    assert v.components["representation"] == "vanilla" and v.components["refiner"] == "none"
+    assert v.components["segmenter"] == "dataset"
+    w = variants.resolve("full", ["segmenter=box-grabcut"])
+    assert w.components["segmenter"] == "box-grabcut"
+
+
+def test_json_round_trip(fake_registry: Registry) -> None:
+    v = variants.resolve("no-pnp", ["representation.iterations=7"])
+    again = variants.ResolvedVariant.from_dict(json.loads(v.to_json()))
+    assert again.to_dict() == v.to_dict()
+    assert v.slot_key("representation") == again.slot_key("representation")
+    assert v.slot_key("representation") != variants.resolve("full").slot_key("representation")
+
+
+def test_shared_representation_key(fake_registry: Registry) -> None:
+    # no-pnp and no-refiner differ only online: they share the built representation
+    assert variants.resolve("no-pnp").slot_key("representation") == variants.resolve("no-refiner").slot_key("representation")
+
+
+def test_errors(fake_registry: Registry) -> None:
+    with pytest.raises(ConfigError, match="unknown variant"):
+        variants.resolve("pgs+pnp")
+    with pytest.raises(UnknownComponentError, match="known representations: pgs, vanilla"):
+        variants.resolve("mesh+pnp+gs")
+    with pytest.raises(ConfigError, match="unknown slot"):
+        variants.resolve("full", ["reprsentation.x=1"])
+    with pytest.raises(ConfigError, match="unknown field"):
+        variants.resolve("full", ["representation.nope=1"])
