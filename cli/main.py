@@ -19,6 +19,11 @@ from pgpose.errors import PgposeError
 COMMAND_MODULES = [
     "pgpose.cli.plugins",
     "pgpose.cli.variants",
+    "pgpose.cli.synth",
+    "pgpose.cli.check",
+    "pgpose.cli.build",
+    "pgpose.cli.render",
+    "pgpose.cli.demo",
 ]
 
 app = typer.Typer(

@@ -57,3 +57,7 @@ class RecordError(DataError):
 
 class EstimationError(PgposeError):
     """A pose could not be estimated for one image (object not found, too few correspondences)."""
+
+
+class MissingDependencyError(PgposeError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""

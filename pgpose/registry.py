@@ -47,7 +47,8 @@ ENTRY_POINT_GROUP = "pgpose.plugins"
 KINDS: dict[str, str] = {
     "representation": "3D object representation trained from reference frames (vanilla 3DGS, planar GS)",
     "segmenter": "how an object mask is obtained for a frame",
-    "feature": "2D keypoint/descriptor or correspondence source",
+    "feature": "2D keypoint detector and descriptor",
+    "correspondence": "2D-3D correspondence source for PnP (template matching, learned coordinates)",
     "initializer": "initial pose from a query crop (PnP, retrieval)",
     "refiner": "pose refinement (render-and-compare, none)",
     "rasterizer": "differentiable Gaussian rasterizer backend",
@@ -62,6 +63,8 @@ BUILTIN_MODULES: list[str] = [
     "pgpose.representations",
     "pgpose.segmenters",
     "pgpose.features",
+    "pgpose.correspondences",
+    "pgpose.templates",
     "pgpose.initializers",
     "pgpose.refiners",
     "pgpose.data",

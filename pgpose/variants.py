@@ -162,8 +162,20 @@ def parse(text: str) -> VariantSpec:
     return VariantSpec(text, "composite variant", dict(zip(COMPOSITE_SLOTS, parts)))
 
 
-def resolve(text: str | VariantSpec = "full", overrides: list[str] | tuple[str, ...] = ()) -> ResolvedVariant:
+def resolve(
+    text: str | VariantSpec = "full",
+    overrides: list[str] | tuple[str, ...] = (),
+    require: tuple[str, ...] | None = None,
+) -> ResolvedVariant:
     """Resolve a variant string plus override strings into a :class:`ResolvedVariant`.
+
+    Args:
+        text: a named variant or a composite string.
+        overrides: ``slot=name`` and ``slot.field=value`` strings.
+        require: slots whose components must be available (default: all). The other slots
+            keep their names; when their component is not registered and no field override
+            targets it, its config is left empty (the offline build, for example, needs only
+            the representation and the segmenter).
 
     Raises:
         ConfigError: malformed variant or override, unknown slot or field.
@@ -186,6 +198,9 @@ def resolve(text: str | VariantSpec = "full", overrides: list[str] | tuple[str, 
     configs: dict[str, dict[str, Any]] = {}
     for slot, kind in SLOTS.items():
         name = components[slot]
+        if require is not None and slot not in require and not field_overrides[slot] and not registry.has(kind, name):
+            configs[slot] = {}
+            continue
         try:
             cfg = registry.make_config(kind, name, field_overrides[slot])
         except UnknownComponentError as e:

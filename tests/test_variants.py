@@ -39,6 +39,7 @@ def fake_registry(monkeypatch: pytest.MonkeyPatch) -> Registry:
         r.register(kind, name, config=cfg)(type(name, (), {"__init__": lambda self, c=None: None}))
     monkeypatch.setattr(registry, "make_config", r.make_config)
     monkeypatch.setattr(registry, "build", r.build)
+    monkeypatch.setattr(registry, "has", r.has)
     return r
 
 
@@ -86,3 +87,10 @@ def test_errors(fake_registry: Registry) -> None:
         variants.resolve("full", ["reprsentation.x=1"])
     with pytest.raises(ConfigError, match="unknown field"):
         variants.resolve("full", ["representation.nope=1"])
+
+
+def test_require_subset(fake_registry: Registry) -> None:
+    v = variants.resolve("pgs+magic+gs", require=("representation", "segmenter"))
+    assert v.components["initializer"] == "magic" and v.configs["initializer"] == {}
+    with pytest.raises(UnknownComponentError):
+        variants.resolve("pgs+magic+gs")

@@ -1,0 +1,72 @@
+"""Helpers shared by the CLI commands: progress bars, store and object resolution."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from pgpose.errors import DataError
+from pgpose.record import RecordStore, resolve_root
+from pgpose.types import ObjectData
+
+#: Console for human-readable output (stderr, so ``--json`` output on stdout stays clean).
+err_console = Console(stderr=True)
+
+
+def open_store(store: Path | None) -> RecordStore:
+    """The record store from ``--store``, ``PGPOSE_STORE`` or the user cache folder."""
+    return RecordStore(resolve_root(store))
+
+
+def find_object(data: Path, name: str | None) -> ObjectData:
+    """The object folder ``data`` itself, or the object called ``name`` under the root ``data``.
+
+    Raises:
+        DataError: no object, or several and none selected / the name is unknown.
+    """
+    from pgpose.data.onepose import find_objects, read_object
+
+    folders = find_objects(data)
+    objs = [read_object(f) for f in folders]
+    if name is not None:
+        hits = [o for o in objs if name in (o.name, o.path.name)]
+        if not hits:
+            raise DataError(data, f"no object named {name!r}; objects here: {', '.join(o.name for o in objs) or 'none'}")
+        return hits[0]
+    if len(objs) != 1:
+        raise DataError(data, f"holds {len(objs)} objects ({', '.join(o.name for o in objs)}); choose one with --object")
+    return objs[0]
+
+
+@contextlib.contextmanager
+def stage_progress(console: Console | None = None, transient: bool = False) -> Iterator:
+    """A rich progress display and a ``(stage, step, total, logs)`` callback that feeds it."""
+    console = console or err_console
+    columns = [
+        TextColumn("[bold cyan]{task.description:<12}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    ]
+    with Progress(*columns, console=console, transient=transient) as progress:
+        tasks: dict[str, int] = {}
+        last = [0.0]
+
+        def callback(stage: str, step: int, total: int, logs: dict) -> None:
+            if stage not in tasks:
+                tasks[stage] = progress.add_task(stage, total=total, info="")
+            now = time.monotonic()
+            if step < total and now - last[0] < 0.1:
+                return
+            last[0] = now
+            info = " ".join(f"{k}={v:.4g}" for k, v in logs.items() if k in ("loss", "photo", "plane", "gaussians", "points", "acc"))
+            progress.update(tasks[stage], completed=step, total=total, info=info)
+
+        yield callback

@@ -1,0 +1,56 @@
+"""``pgpose build``: the offline stage, a reference sequence -> an object record."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from pgpose.cli._common import err_console, find_object, open_store, stage_progress
+
+
+def build(
+    data: Path = typer.Option(..., "--data", "-d", help="Object folder in OnePose layout (or a root holding several; then --object)."),
+    object_name: str = typer.Option(None, "--object", "-o", help="Object name under --data (default: the only object)."),
+    variant: str = typer.Option("full", "--variant", "-V", help="Named variant or composite 'repr+init+refiner'."),
+    seed: int = typer.Option(0, "--seed", help="Seed of every stochastic step."),
+    store: Path = typer.Option(None, "--store", help="Record store folder (default: $PGPOSE_STORE or the user cache)."),
+    profile: str = typer.Option("default", "--profile", help="Build profile: quick or default."),
+    set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE (variant slots or build stages)."),
+    force: bool = typer.Option(False, "--force", help="Rebuild even when a matching record exists."),
+) -> None:
+    """Build (or reuse) the object record: segmentation, Gaussians, point cloud, templates.
+
+    Interrupted builds (Ctrl-C, a kill) leave no partial record; running the same command
+    again continues from the last checkpoint.
+    """
+    from pgpose.build import apply_profile, build_object, record_key
+
+    obj = find_object(data, object_name)
+    st = open_store(store)
+    resolved, stage_cfgs = apply_profile(variant, profile, set_)
+    key = record_key(resolved, stage_cfgs)
+    if st.exists(obj.name, key) and not force:
+        err_console.print(f"[green]record exists[/] {st.path_for(obj.name, key)} (use --force to rebuild)")
+        return
+    resumed = st.checkpoint_dir(obj.name, key).names()
+    if resumed:
+        err_console.print(f"[yellow]resuming[/] from checkpoints: {', '.join(resumed)}")
+    err_console.print(f"building [bold]{obj.name}[/] ({len(obj.reference.frames)} reference frames) variant={variant} profile={profile} seed={seed}")
+    with stage_progress() as cb:
+        rec = build_object(obj, variant, store=st, seed=seed, profile=profile, overrides=set_, progress=cb, force=force)
+    t = Table(title=f"record {rec.path}")
+    t.add_column("stage")
+    t.add_column("seconds", justify="right")
+    for k, v in rec.meta.timings.items():
+        t.add_row(k, f"{v:.1f}")
+    t.add_row("[bold]total", f"[bold]{sum(rec.meta.timings.values()):.1f}")
+    err_console.print(t)
+    err_console.print(f"gaussians: {rec.gaussians.num}  points: {len(rec.points) if rec.points is not None else 0}  "
+                      f"planes: {len(rec.planes) if rec.planes is not None else 0}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command("build")(build)

@@ -1,0 +1,324 @@
+"""``build_object``: the offline stage, from a reference sequence to an object record.
+
+Stages, each resumable (its result is checkpointed in the store until the record is committed):
+
+1. ``segment``: masks of the reference frames (the variant's ``segmenter``);
+2. ``fit``: the variant's ``representation`` (vanilla 3DGS or planar GS) on the masked views;
+3. ``points``: the dense point cloud, back-projected planar depth (paper Eq. 2);
+4. the registered *build stages* (:func:`build_stage`), e.g. RGB-D templates and the per-object
+   correspondence network, each adding files to the record;
+5. the record is written atomically to the store (:class:`pgpose.record.RecordStore`).
+
+Records are keyed by the object name and a hash of everything that shapes them (the
+representation and segmenter configs, the build profile and the stage configs), so variants that
+share a representation reuse one record.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from pgpose import config as _config
+from pgpose import registry
+from pgpose.config import cfg_field
+from pgpose.errors import ConfigError
+from pgpose.record import Checkpoints, ObjectRecord, RecordMeta, RecordStore
+from pgpose.representations.base import Progress
+from pgpose.representations.gaussians import GaussianModel
+from pgpose.representations.planes import PlaneSet
+from pgpose.representations.pointcloud import PointCloud
+from pgpose.representations.render_cloud import render_cloud
+from pgpose.representations.views import TrainView, make_views
+from pgpose.types import ObjectData
+from pgpose.variants import ResolvedVariant, resolve
+
+#: Variant slots the offline build needs.
+BUILD_SLOTS = ("representation", "segmenter", "rasterizer")
+
+#: Build profiles: overrides applied to the variant (``slot.field=value``) and to build stages
+#: (``stage.field=value``). Fields a component does not have are skipped.
+PROFILES: dict[str, list[str]] = {
+    "quick": [
+        "representation.iterations=500",
+        "representation.planar_iterations=200",
+        "representation.rounds=1",
+        "representation.train_size=96",
+        "representation.init_points=2500",
+        "representation.densify.max_gaussians=15000",
+        "points.render_size=128",
+    ],
+    "default": [],
+}
+
+
+@dataclass
+class PointsConfig:
+    """The record's dense point cloud."""
+
+    render_size: int = cfg_field(192, "longer image side of the depth renders that are back-projected")
+    max_views: int = cfg_field(40, "reference views rendered (farthest-point keyframes)")
+    voxel: float = cfg_field(0.008, "voxel size of the fused cloud, as a fraction of the diameter")
+    min_alpha: float = cfg_field(0.8, "pixels with less rendered opacity are not back-projected")
+    outlier_std: float = cfg_field(2.0, "statistical outlier removal: drop points beyond mean + this many std")
+
+
+@dataclass
+class BuildContext:
+    """What build stages see.
+
+    Attributes:
+        obj: the object's data.
+        variant: the resolved variant (after profile overrides).
+        seed: build seed.
+        views: reference views at training resolution, with masks.
+        masks: full-resolution reference masks.
+        gaussians: the trained Gaussians.
+        planes: detected planes (planar GS) or None.
+        points: the dense point cloud.
+        diameter: object diameter in metres.
+        stage_configs: config instance per registered stage.
+        progress: progress callback ``(stage, step, total, logs)``.
+    """
+
+    obj: ObjectData
+    variant: ResolvedVariant
+    seed: int
+    views: list[TrainView]
+    masks: list[np.ndarray]
+    gaussians: GaussianModel
+    planes: PlaneSet | None
+    points: PointCloud
+    diameter: float
+    stage_configs: dict[str, Any]
+    progress: Progress | None = None
+
+
+@dataclass
+class _Stage:
+    name: str
+    fn: Callable[[BuildContext, Any], dict[str, Any]]
+    config: type | None
+    order: int
+
+
+_STAGES: dict[str, _Stage] = {"points": _Stage("points", lambda ctx, cfg: {}, PointsConfig, 0)}
+
+
+def build_stage(name: str, config: type | None = None, order: int = 100) -> Callable:
+    """Register ``fn(ctx: BuildContext, cfg) -> {record file name: value}`` as a build stage.
+
+    Stages run in ``order`` after the point cloud; what they return is written into the record
+    (see :func:`pgpose.record.write_record` for the value types).
+    """
+
+    def deco(fn: Callable[[BuildContext, Any], dict[str, Any]]) -> Callable:
+        if name in _STAGES and _STAGES[name].fn is not fn:
+            raise ConfigError(f"build stage {name!r} is already registered")
+        _STAGES[name] = _Stage(name, fn, config, order)
+        return fn
+
+    return deco
+
+
+def stages() -> list[str]:
+    """Registered build stages in execution order."""
+    registry.kinds()  # make sure built-in modules (which register stages) are imported
+    return [s.name for s in sorted(_STAGES.values(), key=lambda s: (s.order, s.name))]
+
+
+def apply_profile(variant: str, profile: str, overrides: list[str] | tuple[str, ...] = ()) -> tuple[ResolvedVariant, dict[str, Any]]:
+    """Resolve a variant string with a build profile's overrides, plus the build-stage configs.
+
+    Overrides whose head is a build stage (``points.voxel=0.003``) configure that stage; the
+    others go to the variant (``representation.iterations=100``). A profile override of a field
+    the chosen component does not have is skipped (profiles serve every representation); a user
+    override of an unknown field is an error.
+
+    Raises:
+        ConfigError: unknown profile, stage field or variant field.
+    """
+    if profile not in PROFILES:
+        raise ConfigError(f"unknown build profile {profile!r}; known profiles: {sorted(PROFILES)}")
+    names = stages()
+    base = resolve(variant, require=BUILD_SLOTS)
+    var_over: list[str] = []
+    stage_over: dict[str, dict[str, Any]] = {n: {} for n in names}
+    for ov in [*PROFILES[profile], *overrides]:
+        from_profile = ov in PROFILES[profile] and ov not in overrides
+        key, value = _config.parse_override(ov)
+        head, _, rest = key.partition(".")
+        top = rest.split(".")[0]
+        if head in stage_over:
+            cls = _STAGES[head].config
+            known = {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
+            if top not in known:
+                if from_profile:
+                    continue
+                raise ConfigError(f"override {ov!r}: build stage {head!r} has no field {top!r}; fields: {sorted(known)}")
+            _config.set_dotted(stage_over[head], rest, value)
+        elif from_profile and top not in base.configs.get(head, {}):
+            continue
+        else:
+            var_over.append(ov)
+    resolved = resolve(variant, var_over, require=BUILD_SLOTS)
+    cfgs = {}
+    for n in names:
+        cls = _STAGES[n].config
+        cfgs[n] = _config.from_dict(cls, stage_over[n], where=f"build stage {n!r}") if cls is not None else None
+    return resolved, cfgs
+
+
+def record_key(variant: ResolvedVariant, stage_configs: dict[str, Any]) -> str:
+    """Store key of the record a variant needs: hash of representation, segmenter and stages."""
+    payload = {
+        "repr": variant.slot_key("representation", "segmenter"),
+        "stages": {k: (_config.to_dict(v) if v is not None else None) for k, v in sorted(stage_configs.items())},
+    }
+    digest = hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:10]
+    return f"{variant.components['representation']}-{digest}"
+
+
+def _segment(obj: ObjectData, variant: ResolvedVariant) -> list[np.ndarray]:
+    seg = variant.build("segmenter")
+    frames = obj.reference.frames
+    if hasattr(seg, "segment_sequence"):
+        return [np.asarray(m, bool) for m in seg.segment_sequence(frames, obj.box3d)]
+    return [np.asarray(seg.segment(f), bool) for f in frames]
+
+
+def _views_at(obj: ObjectData, masks: list[np.ndarray], size: int) -> list[TrainView]:
+    return make_views(obj.reference.frames, masks, size)
+
+
+def build_object(
+    obj: ObjectData,
+    variant: str = "full",
+    *,
+    store: RecordStore,
+    seed: int = 0,
+    profile: str = "default",
+    overrides: list[str] | tuple[str, ...] = (),
+    progress: Progress | None = None,
+    force: bool = False,
+) -> ObjectRecord:
+    """Build (or reuse) the record of ``obj`` for ``variant``.
+
+    Args:
+        obj: the object; its reference sequence (``-1``) is used.
+        variant: a variant name or composite string.
+        store: where records and checkpoints live.
+        seed: seed of every stochastic step.
+        profile: build profile (:data:`PROFILES`).
+        overrides: extra ``slot.field=value`` / ``stage.field=value`` overrides.
+        progress: ``(stage, step, total, logs)`` callback.
+        force: rebuild even when the record exists.
+
+    Returns:
+        The committed record.
+    """
+    resolved, stage_cfgs = apply_profile(variant, profile, overrides)
+    name = obj.name
+    key = record_key(resolved, stage_cfgs)
+    if store.exists(name, key) and not force:
+        return store.load(name, key)
+    ck: Checkpoints = store.checkpoint_dir(name, key)
+    timings: dict[str, float] = {}
+    torch.manual_seed(seed)
+
+    def timed(stage: str, fn: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        out = fn()
+        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+        return out
+
+    # 1. segmentation
+    if ck.has_checkpoint("segment"):
+        masks = [m.numpy().astype(bool) for m in ck.load_checkpoint("segment")["masks"]]
+    else:
+        masks = timed("segment", lambda: _segment(obj, resolved))
+        ck.save_checkpoint("segment", {"masks": [torch.from_numpy(m) for m in masks]})
+    if progress:
+        progress("segment", 1, 1, {})
+
+    # 2. representation
+    rep_cfg = resolved.config("representation")
+    views = _views_at(obj, masks, rep_cfg.train_size)
+    rep = resolved.build("representation")
+    if ck.has_checkpoint("fit"):
+        st = ck.load_checkpoint("fit", weights_only=False)
+        gaussians = GaussianModel(**st["gaussians"])
+        planes = PlaneSet.from_json(st["planes"]) if st["planes"] else None
+        fit_stats = st["stats"]
+        timings.update(st["timings"])
+    else:
+        fit = timed("fit", lambda: rep.fit(views, obj.box3d, obj.diameter, seed, progress, ck))
+        gaussians, planes, fit_stats = fit.gaussians, fit.planes, fit.stats
+        ck.save_checkpoint("fit", {
+            "gaussians": gaussians.tensors(), "planes": planes.to_json() if planes is not None else None,
+            "stats": fit_stats, "timings": dict(timings),
+        })
+
+    # 3. point cloud
+    pcfg: PointsConfig = stage_cfgs["points"]
+    def make_points() -> PointCloud:
+        from pgpose.representations.keyframes import fps_views
+        pviews = _views_at(obj, masks, pcfg.render_size)
+        idx = fps_views(np.stack([v.T_cam_obj.numpy() for v in pviews]), pcfg.max_views)
+        return render_cloud(gaussians, [pviews[i] for i in idx], min_alpha=pcfg.min_alpha,
+                            voxel=pcfg.voxel * obj.diameter, outlier_std=pcfg.outlier_std, backend="auto")
+    points = timed("points", make_points)
+    if progress:
+        progress("points", 1, 1, {"points": len(points)})
+
+    # 4. registered stages
+    ctx = BuildContext(obj, resolved, seed, views, masks, gaussians, planes, points, obj.diameter, stage_cfgs, progress)
+    extras: dict[str, Any] = {}
+    for sname in stages():
+        if sname == "points":
+            continue
+        st = _STAGES[sname]
+        ck_name = f"stage-{sname}"
+        if ck.has_checkpoint(ck_name):
+            out = ck.load_checkpoint(ck_name, weights_only=False)
+            timings[sname] = out.pop("__seconds__", 0.0)
+        else:
+            t0 = time.perf_counter()
+            out = st.fn(ctx, stage_cfgs[sname])
+            timings[sname] = time.perf_counter() - t0
+            ck.save_checkpoint(ck_name, {**out, "__seconds__": timings[sname]})
+        extras.update(out)
+
+    ref = obj.reference.frames[0]
+    meta = RecordMeta(
+        object_name=name,
+        variant=resolved.to_dict(),
+        seed=seed,
+        source=str(obj.path),
+        intrinsics=ref.K,
+        box3d=obj.box3d,
+        diameter=obj.diameter,
+        symmetric=obj.symmetric,
+        key=key,
+        timings=timings,
+        info={
+            "profile": profile,
+            "fit": fit_stats,
+            "points": len(points),
+            "reference_frames": len(obj.reference.frames),
+            "image_size": list(ref.image().shape[1::-1]),
+            "stages": {k: (_config.to_dict(v) if v is not None else None) for k, v in stage_cfgs.items()},
+        },
+    )
+    return store.write(name, key, meta, gaussians, points, planes, extras)
+
+
+__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage", "record_key", "stages"]

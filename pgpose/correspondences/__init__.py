@@ -1,0 +1,5 @@
+"""2D-3D correspondence sources for PnP initialisation (kind ``correspondence``)."""
+
+from pgpose.correspondences.base import Correspondences, CorrespondenceSource
+
+__all__ = ["Correspondences", "CorrespondenceSource"]

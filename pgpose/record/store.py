@@ -1,0 +1,238 @@
+"""The record store: object records on disk, keyed by object name and representation key.
+
+Layout::
+
+    <root>/<object_name>/<key>/               # one ObjectRecord per representation key
+    <root>/<object_name>/.checkpoints/<key>/  # resumable build state, removed on commit
+
+The key is a short hash the caller derives from the components that shape the representation
+(e.g. ``ResolvedVariant.slot_key("representation", "segmenter")``), so variants that differ only
+in their online parts share one record.
+
+The root is, in order: the ``--store DIR`` argument, the ``PGPOSE_STORE`` environment variable,
+or ``platformdirs.user_cache_dir("pgpose")/records``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import os
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pgpose.errors import RecordError
+from pgpose.record.atomic import atomic_write_bytes, clean_stale, is_temporary
+from pgpose.record.record import ObjectRecord, RecordMeta, load_record, read_meta, write_record
+from pgpose.representations.gaussians import GaussianModel
+from pgpose.representations.planes import PlaneSet
+from pgpose.representations.pointcloud import PointCloud
+
+#: Environment variable naming the store root.
+ENV_VAR = "PGPOSE_STORE"
+CHECKPOINTS = ".checkpoints"
+
+_SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
+
+
+def resolve_root(store: str | Path | None = None) -> Path:
+    """The store root: ``store`` if given, else ``$PGPOSE_STORE``, else the user cache folder."""
+    if store is not None and str(store) != "":
+        return Path(store).expanduser()
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("pgpose")) / "records"
+
+
+def _check(value: str, what: str, where: Path) -> str:
+    if not isinstance(value, str) or not _SAFE.match(value):
+        raise RecordError(where, f"invalid {what} {value!r}: use letters, digits and '._+-', not starting with a symbol")
+    return value
+
+
+@dataclass
+class RecordInfo:
+    """One entry of :meth:`RecordStore.list`.
+
+    Attributes:
+        object_name: the object.
+        key: the representation key.
+        path: the record folder.
+        created: ISO creation time ('' when unreadable).
+        variant: the variant's name ('' when unreadable).
+        error: why meta.json could not be read, or None.
+    """
+
+    object_name: str
+    key: str
+    path: Path
+    created: str = ""
+    variant: str = ""
+    error: str | None = None
+
+
+class Checkpoints:
+    """Atomic stage checkpoints of one in-progress build (``torch.save`` files).
+
+    Attributes:
+        path: the checkpoint folder (created on the first save).
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def _file(self, name: str) -> Path:
+        return self.path / f"{_check(name, 'checkpoint name', self.path)}.pt"
+
+    def save_checkpoint(self, name: str, state: Any) -> Path:
+        """Save ``state`` (e.g. a dict of tensors and numbers) as checkpoint ``name`` atomically."""
+        import torch
+
+        buf = io.BytesIO()
+        torch.save(state, buf)
+        return atomic_write_bytes(self._file(name), buf.getvalue())
+
+    def has_checkpoint(self, name: str) -> bool:
+        """Whether checkpoint ``name`` exists."""
+        return self._file(name).is_file()
+
+    def load_checkpoint(self, name: str, weights_only: bool = True) -> Any:
+        """Load checkpoint ``name`` on the CPU.
+
+        Raises:
+            RecordError: it does not exist (the saved ones are listed) or cannot be read.
+        """
+        import torch
+
+        f = self._file(name)
+        if not f.is_file():
+            raise RecordError(f, f"no checkpoint {name!r}; saved: {self.names() or 'none'}")
+        try:
+            return torch.load(f, map_location="cpu", weights_only=weights_only)
+        except Exception as e:  # noqa: BLE001 - a damaged checkpoint is a record problem
+            raise RecordError(f, f"cannot read checkpoint: {type(e).__name__}: {e}") from None
+
+    def names(self) -> list[str]:
+        """Names of the saved checkpoints."""
+        if not self.path.is_dir():
+            return []
+        return sorted(p.stem for p in self.path.glob("*.pt") if not is_temporary(p))
+
+    def clear(self) -> None:
+        """Remove every checkpoint (and the folder)."""
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+class RecordStore:
+    """Object records under one root folder (see the module docstring).
+
+    Args:
+        root: the ``--store`` argument; see :func:`resolve_root` for the fallbacks.
+    """
+
+    def __init__(self, root: str | Path | None = None) -> None:
+        self.root = resolve_root(root)
+
+    def __repr__(self) -> str:
+        return f"RecordStore({str(self.root)!r})"
+
+    def path_for(self, object_name: str, key: str) -> Path:
+        """Folder of the record of ``object_name`` under representation ``key``."""
+        _check(object_name, "object name", self.root)
+        _check(key, "representation key", self.root)
+        return self.root / object_name / key
+
+    def exists(self, object_name: str, key: str) -> bool:
+        """Whether a committed record exists (its meta.json is present)."""
+        return (self.path_for(object_name, key) / "meta.json").is_file()
+
+    def objects(self) -> list[str]:
+        """Names of the objects with at least one record folder."""
+        if not self.root.is_dir():
+            return []
+        return sorted(p.name for p in self.root.iterdir() if p.is_dir() and _SAFE.match(p.name) and self.keys(p.name))
+
+    def keys(self, object_name: str) -> list[str]:
+        """Representation keys of the committed records of ``object_name``."""
+        folder = self.root / _check(object_name, "object name", self.root)
+        if not folder.is_dir():
+            return []
+        return sorted(p.name for p in folder.iterdir() if _SAFE.match(p.name) and (p / "meta.json").is_file())
+
+    def list(self) -> list[RecordInfo]:
+        """Every committed record, sorted by object and key; unreadable metas carry an error."""
+        out = []
+        for obj in self.objects():
+            for key in self.keys(obj):
+                path = self.root / obj / key
+                try:
+                    meta = read_meta(path)
+                    out.append(RecordInfo(obj, key, path, meta.created, str(meta.variant.get("name", ""))))
+                except RecordError as e:
+                    out.append(RecordInfo(obj, key, path, error=str(e)))
+        return out
+
+    def load(self, object_name: str, key: str | None = None, verify: bool = True) -> ObjectRecord:
+        """Open a record; with ``key=None`` the most recently created record of the object.
+
+        Raises:
+            RecordError: unknown object (known objects are listed), unknown key (the object's
+                keys are listed), or an invalid record.
+        """
+        keys = self.keys(object_name)
+        if not keys:
+            known = self.objects()
+            raise RecordError(
+                self.root, f"no record of object {object_name!r}; known objects: {', '.join(known) if known else 'none'}"
+            )
+        if key is None:
+            created = {}
+            for k in keys:
+                try:
+                    created[k] = read_meta(self.root / object_name / k).created
+                except RecordError:
+                    continue  # an unreadable record cannot be the most recent one
+            if not created:
+                return load_record(self.root / object_name / keys[0], verify)  # raises its error
+            key = max(created, key=lambda k: (created[k], k))
+        elif key not in keys:
+            raise RecordError(self.root / object_name, f"no record with key {key!r}; keys: {', '.join(keys)}")
+        return load_record(self.path_for(object_name, key), verify)
+
+    def write(
+        self,
+        object_name: str,
+        key: str,
+        meta: RecordMeta,
+        gaussians: GaussianModel,
+        points: PointCloud | None = None,
+        planes: PlaneSet | None = None,
+        extras: dict[str, Any] | None = None,
+    ) -> ObjectRecord:
+        """Commit a record atomically, then drop the build's checkpoints and stale temp folders.
+
+        ``meta.object_name`` and ``meta.key`` are set from the arguments. See
+        :func:`pgpose.record.record.write_record` for the other arguments.
+        """
+        dest = self.path_for(object_name, key)
+        clean_stale(dest.parent)
+        meta = dataclasses.replace(meta, object_name=object_name, key=key)
+        rec = write_record(dest, meta, gaussians, points, planes, extras)
+        self.checkpoint_dir(object_name, key).clear()
+        return rec
+
+    def remove(self, object_name: str, key: str) -> None:
+        """Delete a record and its checkpoints (no error when absent)."""
+        shutil.rmtree(self.path_for(object_name, key), ignore_errors=True)
+        self.checkpoint_dir(object_name, key).clear()
+
+    def checkpoint_dir(self, object_name: str, key: str) -> Checkpoints:
+        """The checkpoints of the in-progress build of ``object_name`` under ``key``."""
+        self.path_for(object_name, key)  # validates both names
+        return Checkpoints(self.root / object_name / CHECKPOINTS / key)

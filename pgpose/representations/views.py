@@ -1,0 +1,69 @@
+"""Training views: reference frames resized to the training resolution, as tensors."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence as Seq
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from pgpose.types import Camera, Frame
+
+
+@dataclass
+class TrainView:
+    """One reference view at training resolution.
+
+    Attributes:
+        image: (H, W, 3) float32 RGB in [0, 1].
+        mask: (H, W) float32 object mask in {0, 1}.
+        K: (3, 3) float32 intrinsics at this resolution.
+        T_cam_obj: (4, 4) float32 object-to-camera pose.
+        index: frame index in its sequence.
+    """
+
+    image: torch.Tensor
+    mask: torch.Tensor
+    K: torch.Tensor
+    T_cam_obj: torch.Tensor
+    index: int
+
+    @property
+    def width(self) -> int:
+        return int(self.image.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.image.shape[0])
+
+
+def make_view(image: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray, size: int, index: int = 0) -> TrainView:
+    """Resize one frame to ``size`` pixels on its longer side and convert it to a :class:`TrainView`.
+
+    Args:
+        image: (H, W, 3) uint8 RGB.
+        mask: (H, W) bool object mask.
+        K: (3, 3) intrinsics of ``image``.
+        T_cam_obj: (4, 4) pose.
+        size: target size of the longer side in pixels.
+        index: frame index kept for reference.
+    """
+    h, w = image.shape[:2]
+    s = size / max(h, w)
+    cam = Camera(K, w, h).scaled(s)
+    img = cv2.resize(image, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
+    m = cv2.resize(mask.astype(np.float32), (cam.width, cam.height), interpolation=cv2.INTER_AREA)
+    return TrainView(
+        image=torch.from_numpy(img.astype(np.float32) / 255.0),
+        mask=torch.from_numpy((m > 0.5).astype(np.float32)),
+        K=torch.from_numpy(cam.K.astype(np.float32)),
+        T_cam_obj=torch.from_numpy(np.asarray(T_cam_obj, dtype=np.float32)),
+        index=index,
+    )
+
+
+def make_views(frames: Seq[Frame], masks: Seq[np.ndarray], size: int) -> list[TrainView]:
+    """:func:`make_view` for every frame (images are read here)."""
+    return [make_view(f.image(), m, f.K, f.T_cam_obj, size, f.index) for f, m in zip(frames, masks)]

@@ -1,0 +1,83 @@
+"""Pictures for people: depth and normal maps as colour images, labelled image grids."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+
+def colorize_depth(depth: np.ndarray, mask: np.ndarray | None = None, lo: float | None = None, hi: float | None = None) -> np.ndarray:
+    """A depth map as a colour image (near = warm), black outside ``mask``.
+
+    Args:
+        depth: (H, W) depth in metres.
+        mask: (H, W) bool valid pixels; ``depth > 0`` when None.
+        lo, hi: depth range mapped to the colour map (robust percentiles when None).
+
+    Returns:
+        (H, W, 3) uint8 RGB.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    m = (d > 0) if mask is None else np.asarray(mask, bool) & np.isfinite(d)
+    out = np.zeros((*d.shape, 3), np.uint8)
+    if not m.any():
+        return out
+    lo = float(np.percentile(d[m], 1)) if lo is None else lo
+    hi = float(np.percentile(d[m], 99)) if hi is None else hi
+    t = np.clip((d - lo) / max(hi - lo, 1e-9), 0, 1)
+    col = cv2.applyColorMap(((1 - t) * 255).astype(np.uint8), cv2.COLORMAP_TURBO)
+    out[m] = cv2.cvtColor(col, cv2.COLOR_BGR2RGB)[m]
+    return out
+
+
+def normals_to_rgb(normal: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Camera-frame unit normals as RGB (``(n + 1) / 2``, the usual convention), black outside ``mask``.
+
+    Shape:
+        - normal: (H, W, 3)
+        - output: (H, W, 3) uint8
+    """
+    n = np.asarray(normal, dtype=np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True).clip(1e-12)
+    rgb = ((n * np.array([1, -1, -1]) + 1) * 127.5).clip(0, 255).astype(np.uint8)  # x right, y up, z to viewer
+    if mask is not None:
+        rgb[~np.asarray(mask, bool)] = 0
+    return rgb
+
+
+def image_grid(rows: Sequence[tuple[str, Sequence[np.ndarray]]], tile: int = 160, label_h: int = 22) -> np.ndarray:
+    """A labelled grid: one row per ``(label, images)``, every image resized to ``tile`` pixels high.
+
+    Returns:
+        (H, W, 3) uint8 RGB on a white background.
+    """
+    if not rows:
+        raise ValueError("image_grid: no rows")
+    ncol = max(len(imgs) for _, imgs in rows)
+    canvas = np.full((len(rows) * (tile + label_h), ncol * tile, 3), 255, np.uint8)
+    for r, (label, imgs) in enumerate(rows):
+        y = r * (tile + label_h)
+        cv2.putText(canvas, label, (4, y + label_h - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        for c, img in enumerate(imgs):
+            im = np.asarray(img)
+            if im.ndim == 2:
+                im = np.repeat(im[..., None], 3, -1)
+            if im.dtype != np.uint8:
+                im = (np.clip(im, 0, 1) * 255).astype(np.uint8)
+            canvas[y + label_h : y + label_h + tile, c * tile : (c + 1) * tile] = cv2.resize(im, (tile, tile), interpolation=cv2.INTER_AREA)
+    return canvas
+
+
+def write_png(path, image: np.ndarray) -> None:
+    """Write an (H, W, 3) uint8 RGB image (or (H, W) grey) as PNG, creating the folder."""
+    from pathlib import Path
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    im = np.asarray(image)
+    if im.ndim == 3:
+        im = cv2.cvtColor(im, cv2.COLOR_RGB2BGR)
+    if not cv2.imwrite(str(p), im):
+        raise OSError(f"{p}: could not write PNG")

@@ -1,0 +1,73 @@
+"""Tests of the record store: root resolution, keys, latest record, checkpoints."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pgpose.errors import RecordError
+from pgpose.record import RecordMeta, RecordStore, resolve_root
+from pgpose.representations.gaussians import GaussianModel
+
+
+def meta() -> RecordMeta:
+    return RecordMeta("x", {"name": "full"}, 0, "/data", None, None, 0.1)
+
+
+def gauss() -> GaussianModel:
+    return GaussianModel.from_points(np.random.default_rng(0).normal(size=(20, 3)), sh_degree=0)
+
+
+def test_root_resolution_order(tmp_path, monkeypatch):
+    monkeypatch.setenv("PGPOSE_STORE", str(tmp_path / "env"))
+    assert resolve_root(tmp_path / "arg") == tmp_path / "arg"
+    assert resolve_root() == tmp_path / "env"
+    assert RecordStore().root == tmp_path / "env"
+    monkeypatch.delenv("PGPOSE_STORE")
+    import platformdirs
+
+    assert resolve_root() == Path(platformdirs.user_cache_dir("pgpose")) / "records"
+
+
+def test_write_load_latest_and_errors(tmp_path):
+    store = RecordStore(tmp_path)
+    assert store.list() == [] and store.objects() == []
+    store.write("cube", "aaa111", meta(), gauss())
+    store.write("cube", "bbb222", meta(), gauss())
+    store.write("cat", "aaa111", meta(), gauss())
+    assert store.exists("cube", "aaa111") and not store.exists("cube", "ccc")
+    assert store.path_for("cube", "aaa111") == tmp_path / "cube" / "aaa111"
+    assert [(i.object_name, i.key) for i in store.list()] == [("cat", "aaa111"), ("cube", "aaa111"), ("cube", "bbb222")]
+    rec = store.load("cube")
+    assert rec.meta.key == "bbb222" and rec.object_name == "cube"
+    store.write("cube", "aaa111", meta(), gauss())  # rewrite: now the most recent
+    assert store.load("cube").meta.key == "aaa111"
+    assert store.load("cube", "bbb222").meta.key == "bbb222"
+    with pytest.raises(RecordError, match="known objects: cat, cube"):
+        store.load("dog")
+    with pytest.raises(RecordError, match="keys: aaa111, bbb222"):
+        store.load("cube", "zzz")
+    with pytest.raises(RecordError, match="invalid object name"):
+        store.path_for("../evil", "k")
+    store.remove("cube", "aaa111")
+    assert store.keys("cube") == ["bbb222"]
+
+
+def test_checkpoints(tmp_path):
+    store = RecordStore(tmp_path)
+    ck = store.checkpoint_dir("cube", "k1")
+    assert ck.names() == []
+    with pytest.raises(RecordError, match="no checkpoint 'stage1'"):
+        ck.load_checkpoint("stage1")
+    ck.save_checkpoint("stage1", {"means": torch.ones(3), "step": 7})
+    ck.save_checkpoint("stage1", {"means": torch.zeros(3), "step": 8})  # atomic overwrite
+    state = ck.load_checkpoint("stage1")
+    assert state["step"] == 8 and torch.equal(state["means"], torch.zeros(3))
+    assert ck.names() == ["stage1"] and ck.has_checkpoint("stage1")
+    assert store.objects() == []  # checkpoints are not records
+    store.write("cube", "k1", meta(), gauss())
+    assert not ck.path.exists()
+    assert store.keys("cube") == ["k1"]
