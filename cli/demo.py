@@ -19,14 +19,19 @@ def demo(
     seed: int = typer.Option(0, "--seed", help="Seed of the data, the builds and the estimation."),
     profile: str = typer.Option("quick", "--profile", help="Build profile: quick (about a minute per object) or default."),
     frames_ref: int = typer.Option(60, "--frames-ref", help="Reference frames per demo object."),
-    frames_test: int = typer.Option(20, "--frames-test", help="Test frames per demo object."),
+    frames_test: int = typer.Option(16, "--frames-test", help="Test frames per demo object."),
 ) -> None:
-    """Synthesise the demo objects, build their records and render them."""
-    from pgpose.build import build_object
+    """Synthesise the demo objects, build their records, estimate the test frames, report ADD(S).
+
+    Writes the data, the records, results.{json,csv,md}, bop.csv, plots, overlay pictures and
+    RGB/depth/normal renders under ``--out``.
+    """
+    from pgpose.cli.evaluate import print_summary
     from pgpose.cli.render import render
-    from pgpose.data.onepose import read_object
     from pgpose.data.synth import generate
     from pgpose.data.validate import check_dataset
+    from pgpose.eval.runner import EvalSettings
+    from pgpose.eval.session import run_eval
     from pgpose.record import RecordStore
 
     console = Console()
@@ -40,15 +45,20 @@ def demo(
         for p in report.problems:
             err_console.print(f"[red]{p}")
         raise typer.Exit(2)
-    err_console.rule("2/3 build the object records")
+    err_console.rule("2/3 build the records and estimate every test frame")
+    settings = EvalSettings(variant="full", seeds=[seed], profile=profile, query_masks="learned", overlays=6)
     with stage_progress() as cb:
-        recs = [build_object(read_object(d), "full", store=store, seed=seed, profile=profile, progress=cb) for d in dirs]
+        res = run_eval(data, settings, store, out / "results", None, cb)
     err_console.rule("3/3 render the records")
-    for rec in recs:
-        render(rec.meta.object_name, out / "renders" / rec.meta.object_name, store=out / "records", key=rec.meta.key,
-               views=6, size=256)
-    console.print(f"[bold green]demo done[/] in {time.perf_counter() - t0:.0f} s: data {data}, records {out / 'records'}, "
-                  f"renders {out / 'renders'}/*/contact_sheet.png, data contact sheets {data}/*/contact_sheet.png")
+    for b in res["builds"]:
+        rec_path = Path(b["record"])
+        render(b["object"], out / "renders" / b["object"], store=out / "records", key=rec_path.name, views=6, size=256)
+    print_summary(console, res["summary"], f"demo: full variant ({profile} profile), {len(dirs)} objects", 1)
+    console.print(f"[bold green]demo done[/] in {time.perf_counter() - t0:.0f} s")
+    console.print(f"  results   {out / 'results'}/results.md, results.json, results.csv, bop.csv")
+    console.print(f"  plots     {out / 'results'}/adds_curve.png, per_object.png")
+    console.print(f"  overlays  {out / 'results'}/overlays/<object>/*.png (white: ground truth, green/red: estimate)")
+    console.print(f"  renders   {out / 'renders'}/<object>/contact_sheet.png; data sheets {data}/<object>/contact_sheet.png")
 
 
 def register(app: typer.Typer) -> None:

@@ -24,6 +24,8 @@ COMMAND_MODULES = [
     "pgpose.cli.build",
     "pgpose.cli.render",
     "pgpose.cli.demo",
+    "pgpose.cli.pose",
+    "pgpose.cli.evaluate",
 ]
 
 app = typer.Typer(

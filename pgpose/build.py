@@ -55,6 +55,7 @@ PROFILES: dict[str, list[str]] = {
         "representation.init_points=2500",
         "representation.densify.max_gaussians=15000",
         "points.render_size=128",
+        "templates.count=64",
     ],
     "default": [],
 }

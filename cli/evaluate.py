@@ -1,0 +1,91 @@
+"""``pgpose eval`` and ``pgpose ablate``: the paper's Tables 1 and 2 on OnePose-layout data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pgpose.cli._common import err_console, open_store, stage_progress
+
+
+def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_masks: str, max_frames: int):
+    from pgpose.eval.runner import EvalSettings
+
+    return EvalSettings(variant=variant, overrides=list(set_), seeds=list(range(seeds)), profile=profile,
+                        query_masks=query_masks, max_frames=max_frames)
+
+
+def print_summary(console: Console, summary: dict, title: str, n_seeds: int) -> None:
+    """Table 1 style: ADD(S)@0.1d per object for init and refined, plus the cm-degree metrics."""
+    objs = list(summary["objects"])
+    t = Table(title=title)
+    t.add_column("ADD(S)@0.1d %")
+    for o in objs:
+        t.add_column(o, justify="right")
+    t.add_column("Avg.", justify="right", style="bold")
+    fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if n_seeds > 1 else (lambda d: f"{d['mean']:.1f}")
+    for tag in ("init", "refined"):
+        t.add_row(tag, *(fmt(summary["objects"][o][f"{tag}/adds_0.1d"]) for o in objs), fmt(summary["average"][f"{tag}/adds_0.1d"]))
+    for key in ("5cm5deg", "proj2d_5px"):
+        t.add_row(f"refined {key}", *(fmt(summary["objects"][o][f"refined/{key}"]) for o in objs), fmt(summary["average"][f"refined/{key}"]))
+    console.print(t)
+
+
+def eval_cmd(
+    data: Path = typer.Option(..., "--data", "-d", help="OnePose-layout root holding object folders."),
+    objects: str = typer.Option(None, "--objects", help="Comma-separated object names (default: all)."),
+    variant: str = typer.Option("full", "--variant", "-V", help="Named variant or composite 'repr+init+refiner'."),
+    seeds: int = typer.Option(1, "--seeds", help="Repeat build + estimation with seeds 0..N-1 (mean ± std)."),
+    profile: str = typer.Option("default", "--profile", help="Build profile: quick or default."),
+    out: Path = typer.Option(Path("runs/eval"), "--out", help="Output folder (results.json/.csv/.md, bop.csv, plots)."),
+    store: Path = typer.Option(None, "--store", help="Record store folder."),
+    query_masks: str = typer.Option("learned", "--query-masks", help="learned (the record's segmenter) or dataset (the test masks)."),
+    max_frames: int = typer.Option(0, "--max-frames", help="At most this many frames per test sequence (0: all)."),
+    set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE (variant slots or build stages)."),
+) -> None:
+    """Build (or reuse) each object's record, estimate every test frame, report Table 1.
+
+    Interrupting and re-running the same command continues where it stopped.
+    """
+    from pgpose.eval.session import run_eval
+
+    settings = _settings(variant, set_, seeds, profile, query_masks, max_frames)
+    with stage_progress() as cb:
+        res = run_eval(data, settings, open_store(store), out, objects.split(",") if objects else None, cb)
+    print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s))", seeds)
+    err_console.print(f"results: {out}/results.{{json,csv,md}}, bop.csv, adds_curve.png, per_object.png")
+
+
+def ablate_cmd(
+    data: Path = typer.Option(..., "--data", "-d", help="OnePose-layout root holding object folders."),
+    variant: list[str] = typer.Option([], "--variant", "-V", help="Ablation row(s) to run (repeatable)."),
+    all_: bool = typer.Option(False, "--all", help="Every row of the ablation table (pgpose variants)."),
+    objects: str = typer.Option(None, "--objects", help="Comma-separated object names (default: all)."),
+    seeds: int = typer.Option(1, "--seeds", help="Seeds per row (mean ± std)."),
+    profile: str = typer.Option("default", "--profile", help="Build profile: quick or default."),
+    out: Path = typer.Option(Path("runs/ablate"), "--out", help="Output folder; one sub-folder per row plus ablation.md."),
+    store: Path = typer.Option(None, "--store", help="Record store folder (rows sharing a representation share records)."),
+    query_masks: str = typer.Option("learned", "--query-masks", help="learned or dataset."),
+    max_frames: int = typer.Option(0, "--max-frames", help="At most this many frames per test sequence (0: all)."),
+) -> None:
+    """The paper's Table 2: ADD(S)@0.1d of each ablation variant, per object and on average."""
+    from pgpose.eval.ablation import run_ablation
+    from pgpose.variants import ABLATION_ROWS
+
+    rows = ABLATION_ROWS if all_ else variant
+    if not rows:
+        raise typer.BadParameter("give --variant NAME (repeatable) or --all")
+    with stage_progress() as cb:
+        table = run_ablation(data, rows, seeds, profile, open_store(store), out, objects.split(",") if objects else None,
+                             query_masks, max_frames, cb)
+    Console().print(table)
+    err_console.print(f"ablation table: {out}/ablation.md (.json, .csv); per-row results in {out}/<variant>/")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the commands to ``app``."""
+    app.command("eval")(eval_cmd)
+    app.command("ablate")(ablate_cmd)

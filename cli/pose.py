@@ -1,0 +1,226 @@
+"""``pgpose pose``: the online stage, images -> 6D poses of a built object."""
+
+from __future__ import annotations
+
+import glob
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import typer
+from pgpose.cli._common import err_console, open_store
+
+from pgpose.errors import DataError, PgposeError, RecordError
+
+_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def expand_images(items: list[str]) -> list[Path]:
+    """Files, folders (their images, sorted) and glob patterns, in the order given.
+
+    Raises:
+        DataError: a path that is neither a file, a folder nor a matching pattern.
+    """
+    out: list[Path] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            out += sorted((f for f in p.iterdir() if f.suffix.lower() in _SUFFIXES), key=_natural)
+        elif p.exists():
+            out.append(p)
+        elif any(ch in item for ch in "*?["):
+            hits = sorted((Path(h) for h in glob.glob(item)), key=_natural)
+            if not hits:
+                raise DataError(p, "the pattern matches no image")
+            out += hits
+        else:
+            out.append(p)  # reported per image as unreadable
+    return out
+
+
+def _natural(p: Path) -> tuple:
+    return (str(p.parent), int(p.stem) if p.stem.isdigit() else float("inf"), p.name)
+
+
+def read_K(path: Path) -> np.ndarray:
+    """A 3x3 intrinsics text file, or OnePose ``intrinsics.txt`` (``fx: v`` lines).
+
+    Raises:
+        DataError: missing, unreadable or not a 3x3 matrix (or invalid K).
+    """
+    from pgpose.data.layout import load_matrix, parse_intrinsics
+    from pgpose.errors import ShapeError
+    from pgpose.types import check_K
+
+    if not path.is_file():
+        raise DataError(path, "intrinsics file not found")
+    text = path.read_text(errors="replace")
+    K = parse_intrinsics(path) if ":" in text else load_matrix(path, (3, 3))
+    try:
+        return check_K(K, str(path))
+    except ShapeError as e:
+        raise DataError(path, f"not a valid intrinsic matrix: {e}") from None
+
+
+def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]:
+    """The record of ``name`` for ``variant`` and a sentence saying which one was used.
+
+    Without a variant the newest record. With one, the record built for that variant with the
+    ``default`` or ``quick`` profile, else the newest with the same representation, else the
+    newest.
+
+    Raises:
+        RecordError: the object has no record (the known objects are listed).
+    """
+    from pgpose.build import apply_profile, record_key
+    from pgpose.record.record import read_meta
+    from pgpose.variants import resolve
+
+    if variant is None:
+        rec = store.load(name)
+        return rec, f"using the newest record of {name!r}: {rec.path}"
+    keys = store.keys(name)
+    if not keys:
+        return store.load(name), ""  # raises with the list of known objects
+    for profile in ("default", "quick"):
+        try:
+            key = record_key(*apply_profile(variant, profile))
+        except PgposeError:
+            continue
+        if key in keys:
+            rec = store.load(name, key)
+            return rec, f"using the {profile}-profile record of variant {variant!r}: {rec.path}"
+    rep = resolve(variant).components["representation"]
+    metas = {}
+    for k in keys:
+        try:
+            metas[k] = read_meta(store.path_for(name, k))
+        except RecordError:
+            continue
+    same = [k for k, m in metas.items() if m.variant.get("components", {}).get("representation") == rep]
+    pool = same or list(metas)
+    if not pool:
+        return store.load(name), ""
+    key = max(pool, key=lambda k: (metas[k].created, k))
+    rec = store.load(name, key)
+    how = f"the newest {rep!r} record" if same else f"the newest record (none uses representation {rep!r})"
+    return rec, f"no record built for variant {variant!r}; using {how}: {rec.path}"
+
+
+def pose(
+    images: list[str] = typer.Argument(..., help="Images, folders of images or glob patterns."),
+    object_name: str = typer.Option(..., "--object", "-o", help="Name of the built object (see the record store)."),
+    intrinsics: Path = typer.Option(None, "--intrinsics", "-K", help="3x3 K file (or OnePose intrinsics.txt) for all images, or a folder of {image stem}.txt."),
+    variant: str = typer.Option(None, "--variant", "-V", help="Variant (default: full); also picks the record built for it."),
+    store: Path = typer.Option(None, "--store", help="Record store folder (default: $PGPOSE_STORE or the user cache)."),
+    out: Path = typer.Option(None, "--out", help="Write an overlay PNG (box + axes) per image here."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object per image on stdout."),
+    mask_dir: Path = typer.Option(None, "--mask-dir", help="Folder of object masks {image stem}.png (skips segmentation)."),
+    query_segmenter: str = typer.Option(None, "--segmenter", help="Query segmenter: learned, dataset or none (default: dataset with --mask-dir, else learned)."),
+    set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE of the variant, e.g. initializer.features=sift."),
+) -> int:
+    """Estimate the 6D pose of a built object in images.
+
+    Exit code 0 when at least one pose was estimated, 1 when none was, 2 for bad arguments.
+    """
+    from pgpose.pose import PosePipeline, write_overlay
+    from pgpose.types import read_image, read_mask
+
+    paths = expand_images(images)
+    if not paths:
+        raise DataError(Path(images[0]), "no images found")
+    st = open_store(store)
+    record, how = select_record(st, object_name, variant)
+    err_console.print(how)
+    K_all = None
+    if intrinsics is None:
+        if record.meta.intrinsics is None:
+            raise RecordError(record.path, "the record has no reference intrinsics; pass --intrinsics")
+        K_all = np.asarray(record.meta.intrinsics)
+        err_console.print("[yellow]no --intrinsics: using the record's reference intrinsics for every image[/]")
+    elif intrinsics.is_file():
+        K_all = read_K(intrinsics)
+    elif not intrinsics.is_dir():
+        raise DataError(intrinsics, "intrinsics file or folder not found")
+    seg = query_segmenter or ("dataset" if mask_dir is not None else "learned")
+    pipe = PosePipeline(record, variant or "full", query_segmenter=seg, overrides=set_)
+    if pipe.locator.unavailable and mask_dir is None:
+        err_console.print(f"[yellow]{pipe.locator.unavailable}[/]")
+    n_ok = 0
+    with _progress(len(paths)) as advance:
+        for p in paths:
+            row = _estimate_one(pipe, p, K_all, intrinsics, mask_dir, read_image, read_mask)
+            if row["T_cam_obj"] is not None:
+                n_ok += 1
+            if out is not None and "_image" in row:
+                label = row["status"] if row["T_cam_obj"] is None else ""
+                T = None if row["T_cam_obj"] is None else np.asarray(row["T_cam_obj"])
+                write_overlay(out / f"{p.stem}.png", row["_image"], row["_K"], T, record.meta.box3d, label)
+            row.pop("_image", None)
+            row.pop("_K", None)
+            if as_json:
+                typer.echo(json.dumps(row))
+            else:
+                _print_row(row)
+            advance()
+    if n_ok == 0:
+        err_console.print(f"[red]no pose could be estimated for any of {len(paths)} image(s)[/]")
+        return 1
+    err_console.print(f"estimated {n_ok}/{len(paths)} pose(s)")
+    return 0
+
+
+def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, intrinsics: Path | None, mask_dir: Path | None,
+                  read_image: Any, read_mask: Any) -> dict[str, Any]:
+    row: dict[str, Any] = {"image": str(path), "T_cam_obj": None, "status": ""}
+    try:
+        image = read_image(path)
+        K = K_all if K_all is not None else read_K(intrinsics / f"{path.stem}.txt")
+        mask = read_mask(mask_dir / f"{path.stem}.png") if mask_dir is not None else None
+        res = pipe.estimate(image, K, mask)
+    except PgposeError as e:
+        row["status"] = f"error: {e}"
+        return row
+    row.update(res.to_dict())
+    row["_image"], row["_K"] = image, K
+    return row
+
+
+def _print_row(row: dict[str, Any]) -> None:
+    if row["T_cam_obj"] is None:
+        typer.echo(f"{row['image']}: {row['status']}")
+        return
+    init, ref = row.get("initializer", {}), row.get("refiner", {})
+    t = np.asarray(row["T_cam_obj"])[:3, 3]
+    fb = f" (fallback: {init['fallback']})" if init.get("fallback") else ""
+    typer.echo(f"{row['image']}: {row['status']} t=[{t[0]:.3f} {t[1]:.3f} {t[2]:.3f}] m  init={init.get('name')} "
+               f"inliers={init.get('inliers')}{fb}  refine={ref.get('name')} loss={ref.get('final_loss')} "
+               f"iters={ref.get('iterations')}  {row['timings'].get('total', 0):.2f}s")
+
+
+class _progress:
+    """A rich progress bar on stderr for more than one image (a no-op otherwise)."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self._bar: Any = None
+
+    def __enter__(self) -> Any:
+        if self.total <= 1:
+            return lambda: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+        self._bar = Progress("pose", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err_console, transient=True)
+        self._bar.__enter__()
+        task = self._bar.add_task("pose", total=self.total)
+        return lambda: self._bar.advance(task)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(*exc)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command("pose")(pose)

@@ -1,0 +1,64 @@
+"""``run_ablation``: the paper's Table 2 over named variants, reusing records across rows."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from rich.table import Table
+
+from pgpose.eval.runner import EvalSettings
+from pgpose.eval.session import run_eval
+from pgpose.record import RecordStore
+from pgpose.record.atomic import atomic_write_text
+from pgpose.variants import NAMED
+
+
+def run_ablation(
+    root: Path,
+    variants: Sequence[str],
+    seeds: int,
+    profile: str,
+    store: RecordStore,
+    out: Path,
+    objects: list[str] | None = None,
+    query_masks: str = "learned",
+    max_frames: int = 0,
+    progress: Callable[[str, int, int, dict], None] | None = None,
+) -> Table:
+    """Evaluate every variant (records shared through the store), write ablation.{md,json,csv}.
+
+    Returns:
+        A rich table of ADD(S)@0.1d (refined; the ``init`` column is the initial pose).
+    """
+    results = {}
+    for v in variants:
+        settings = EvalSettings(variant=v, seeds=list(range(seeds)), profile=profile, query_masks=query_masks, max_frames=max_frames)
+        results[v] = run_eval(root, settings, store, out / v, objects, progress)["summary"]
+    objs = list(next(iter(results.values()))["objects"])
+    fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if seeds > 1 else (lambda d: f"{d['mean']:.1f}")
+    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s))")
+    table.add_column("variant")
+    for o in objs:
+        table.add_column(o, justify="right")
+    table.add_column("Avg.", justify="right", style="bold")
+    table.add_column("init Avg.", justify="right")
+    md = ["| variant | " + " | ".join(objs) + " | Avg. | init Avg. |", "|" + "---|" * (len(objs) + 3)]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["variant", "description", *objs, "avg", "init_avg"])
+    for v, s in results.items():
+        cells = [fmt(s["objects"][o]["refined/adds_0.1d"]) for o in objs]
+        avg, init = fmt(s["average"]["refined/adds_0.1d"]), fmt(s["average"]["init/adds_0.1d"])
+        table.add_row(v, *cells, avg, init)
+        md.append(f"| {v} | " + " | ".join(cells) + f" | {avg} | {init} |")
+        w.writerow([v, NAMED[v].description if v in NAMED else "", *(s["objects"][o]["refined/adds_0.1d"]["mean"] for o in objs),
+                    s["average"]["refined/adds_0.1d"]["mean"], s["average"]["init/adds_0.1d"]["mean"]])
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "ablation.md", "# Ablation (ADD(S)@0.1d %)\n\n" + "\n".join(md) + "\n")
+    atomic_write_text(out / "ablation.csv", buf.getvalue())
+    atomic_write_text(out / "ablation.json", json.dumps(results, indent=1))
+    return table

@@ -1,0 +1,142 @@
+"""Result files of an evaluation: JSON, CSV, Markdown tables, BOP CSV and plots."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pgpose.eval.runner import RATE_KEYS
+from pgpose.record.atomic import atomic_write_text
+
+
+def _pm(d: dict[str, float], n_seeds: int) -> str:
+    return f"{d['mean']:.1f} ± {d['std']:.1f}" if n_seeds > 1 else f"{d['mean']:.1f}"
+
+
+def table1_markdown(summary: dict[str, Any], variant: str, n_seeds: int) -> str:
+    """The paper's Table 1 layout: ADD(S)@0.1d per object, init and refined rows, plus other metrics."""
+    objs = list(summary["objects"])
+    head = ["", *objs, "Avg."]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for tag, label in (("init", f"{variant} init"), ("refined", variant)):
+        cells = [_pm(summary["objects"][o][f"{tag}/adds_0.1d"], n_seeds) for o in objs]
+        cells.append(_pm(summary["average"][f"{tag}/adds_0.1d"], n_seeds))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    out = "### ADD(S)@0.1d (%)\n\n" + "\n".join(lines) + "\n\n### Refined poses, other metrics (%)\n\n"
+    keys = [k for k in RATE_KEYS if k != "adds_0.1d"]
+    head = ["object", *keys, "frames", "failed"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for o in objs:
+        s = summary["objects"][o]
+        rows.append(f"| {o} | " + " | ".join(_pm(s[f"refined/{k}"], n_seeds) for k in keys) + f" | {s['frames']} | {s['failed']} |")
+    rows.append("| Avg. | " + " | ".join(_pm(summary["average"][f"refined/{k}"], n_seeds) for k in keys) + " | | |")
+    return out + "\n".join(rows) + "\n"
+
+
+def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
+    """One CSV line per (frame, seed): errors of the initial and refined poses and timings."""
+    buf = io.StringIO()
+    fields = ["variant", "object", "seed", "sequence", "frame", "status"]
+    fields += [f"{t}_{k}" for t in ("init", "refined") for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d")]
+    stages = sorted({k for r in rows for k in (r.get("timings") or {})})
+    fields += [f"time_{s}" for s in stages]
+    w = csv.DictWriter(buf, fieldnames=fields)
+    w.writeheader()
+    for r in rows:
+        line = {k: r[k] for k in fields[:6]}
+        for t in ("init", "refined"):
+            for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d"):
+                line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
+        for s in stages:
+            line[f"time_{s}"] = (r.get("timings") or {}).get(s, "")
+        w.writerow(line)
+    return buf.getvalue()
+
+
+def bop_csv(rows: Sequence[dict[str, Any]], object_ids: dict[str, int], seed: int | None = None) -> str:
+    """Estimates in the BOP challenge format ``scene_id,im_id,obj_id,score,R,t,time``.
+
+    ``R`` is row-major (9 numbers separated by spaces), ``t`` in millimetres, ``time`` the
+    seconds spent on the image. Scenes are numbered by test sequence, images by frame index.
+    """
+    buf = io.StringIO()
+    buf.write("scene_id,im_id,obj_id,score,R,t,time\n")
+    for r in rows:
+        if r.get("T_est") is None or (seed is not None and r["seed"] != seed):
+            continue
+        T = np.asarray(r["T_est"])
+        R = " ".join(f"{v:.8f}" for v in T[:3, :3].reshape(-1))
+        t = " ".join(f"{v:.4f}" for v in T[:3, 3] * 1000.0)
+        scene = int(r["sequence"].rsplit("-", 1)[1])
+        score = 1.0 if r["status"] == "ok" else 0.0
+        tim = r.get("timings") or {}
+        time_s = tim.get("total", sum(tim.values()))
+        buf.write(f"{scene},{r['frame']},{object_ids[r['object']]},{score},{R},{t},{time_s:.4f}\n")
+    return buf.getvalue()
+
+
+def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: Path, title: str) -> list[Path]:
+    """ADD(S) accuracy-threshold curves and per-object bars as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    thr = np.linspace(0, 0.3, 61)
+    diam = {r["object"]: r.get("diameter") for r in rows}
+    for tag, style in (("init", "--"), ("refined", "-")):
+        errs = np.array([r[tag]["adds"] / diam[r["object"]] if r.get(tag) and diam[r["object"]] else np.inf for r in rows])
+        ax.plot(thr, [100 * np.mean(errs < t) for t in thr], style, label=tag)
+    ax.axvline(0.1, color="grey", lw=0.8)
+    ax.set_xlabel("ADD(S) threshold (fraction of diameter)")
+    ax.set_ylabel("accuracy (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "adds_curve.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    objs = list(summary["objects"])
+    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(objs) + 2), 4))
+    x = np.arange(len(objs) + 1)
+    for i, tag in enumerate(("init", "refined")):
+        vals = [summary["objects"][o][f"{tag}/adds_0.1d"]["mean"] for o in objs] + [summary["average"][f"{tag}/adds_0.1d"]["mean"]]
+        errs = [summary["objects"][o][f"{tag}/adds_0.1d"]["std"] for o in objs] + [summary["average"][f"{tag}/adds_0.1d"]["std"]]
+        ax.bar(x + (i - 0.5) * 0.38, vals, 0.38, yerr=errs, label=tag, capsize=3)
+    ax.set_xticks(x, [*objs, "avg"])
+    ax.set_ylabel("ADD(S)@0.1d (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "per_object.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def write_eval(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any], builds: list[dict[str, Any]],
+               variant: dict[str, Any], settings: dict[str, Any], object_ids: dict[str, int]) -> list[Path]:
+    """Write results.json/.csv/.md, bop.csv, variant.json and the plots; returns the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    n_seeds = len(settings.get("seeds", [0]))
+    payload = {"settings": settings, "variant": variant, "summary": summary, "builds": builds, "frames": rows}
+    paths = [
+        atomic_write_text(out / "results.json", json.dumps(payload, indent=1)),
+        atomic_write_text(out / "results.csv", rows_csv(rows)),
+        atomic_write_text(out / "results.md", f"# {settings.get('variant')}\n\n" + table1_markdown(summary, settings.get("variant", ""), n_seeds)),
+        atomic_write_text(out / "bop.csv", bop_csv(rows, object_ids, seed=settings.get("seeds", [0])[0])),
+        atomic_write_text(out / "variant.json", json.dumps(variant, indent=2, sort_keys=True)),
+    ]
+    paths += plot_results(rows, summary, out, settings.get("variant", ""))
+    return paths

@@ -1,0 +1,213 @@
+"""``evaluate``: build (or reuse) records, estimate every test frame, score and tabulate.
+
+For each object folder under a OnePose-layout root, the record is built from sequence ``-1``
+(:func:`pgpose.build.build_object`), every frame of the test sequences is estimated with
+:class:`pgpose.pose.PosePipeline`, and the initial and refined poses are scored with ADD(S)
+(ADD-S for symmetric objects), 1/3/5 cm-degree and Proj2D. Per-frame results are appended to a
+JSON-lines journal in the output folder as they are produced, so an interrupted evaluation
+continues where it stopped; with the same seeds the numbers are reproduced exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pgpose.errors import PgposeError
+from pgpose.eval.metrics import pose_errors
+from pgpose.record import RecordStore
+from pgpose.types import ObjectData
+
+#: Metrics aggregated as percentages (booleans per frame).
+RATE_KEYS = ("adds_0.1d", "1cm1deg", "3cm3deg", "5cm5deg", "proj2d_5px")
+
+
+@dataclass
+class EvalSettings:
+    """What one evaluation run does.
+
+    Attributes:
+        variant: variant name or composite string.
+        overrides: extra ``KEY=VALUE`` overrides (variant slots and build stages).
+        seeds: seeds to repeat the whole build + estimation with.
+        profile: build profile.
+        query_masks: ``learned`` (the record's segmenter, realistic) or ``dataset`` (the test
+            sequences' own masks).
+        max_frames: evaluate at most this many frames per test sequence (evenly spaced; 0 = all).
+        overlays: overlay pictures written per object and seed (ground truth white, estimate green).
+    """
+
+    variant: str = "full"
+    overrides: list[str] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=lambda: [0])
+    profile: str = "default"
+    query_masks: str = "learned"
+    max_frames: int = 0
+    overlays: int = 4
+
+
+def model_points(obj: ObjectData, n: int = 2000, seed: int = 0) -> np.ndarray:
+    """(n, 3) evaluation points: mesh vertices (sub-sampled) or the box corners and edges."""
+    if obj.model_path is not None and obj.model_path.is_file():
+        import trimesh
+
+        mesh = trimesh.load(obj.model_path, force="mesh")
+        pts = np.asarray(mesh.vertices, dtype=np.float64)
+        if len(pts) > n:
+            pts = pts[np.random.default_rng(seed).choice(len(pts), n, replace=False)]
+        return pts
+    b = np.asarray(obj.box3d, dtype=np.float64)
+    t = np.linspace(0, 1, 20)[:, None]
+    return np.concatenate([b[i] * (1 - t) + b[j] * t for i in range(8) for j in range(i + 1, 8)])
+
+
+def frame_subset(n: int, max_frames: int) -> list[int]:
+    """Evenly spaced frame positions (all when ``max_frames`` is 0 or >= n)."""
+    if max_frames <= 0 or max_frames >= n:
+        return list(range(n))
+    return sorted({int(round(x)) for x in np.linspace(0, n - 1, max_frames)})
+
+
+class Journal:
+    """Append-only JSON-lines file of per-frame results, keyed for resuming."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.done: dict[str, dict[str, Any]] = {}
+        if path.is_file():
+            for line in path.read_text().splitlines():
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:
+                    continue  # a line cut by an interruption
+                self.done[row["key"]] = row
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+        self.done[row["key"]] = row
+
+
+def evaluate_object(
+    obj: ObjectData,
+    settings: EvalSettings,
+    seed: int,
+    store: RecordStore,
+    journal: Journal,
+    progress: Callable[[str, int, int, dict], None] | None = None,
+    overlay_dir: Path | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Build/reuse the record of ``obj`` and estimate all its test frames for one seed.
+
+    Returns:
+        The per-frame rows and the build information (record path, seconds, stage timings).
+    """
+    from pgpose.build import apply_profile, build_object
+    from pgpose.pose import PosePipeline
+
+    t0 = time.perf_counter()
+    rec = build_object(obj, settings.variant, store=store, seed=seed, profile=settings.profile,
+                       overrides=settings.overrides, progress=progress)
+    build_s = time.perf_counter() - t0
+    resolved, _ = apply_profile(settings.variant, settings.profile, settings.overrides)
+    pipe = PosePipeline(rec, resolved, query_segmenter=settings.query_masks)
+    pts = model_points(obj)
+    rows = []
+    frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), settings.max_frames)]
+    with_overlay = set(frame_subset(len(frames), settings.overlays)) if overlay_dir is not None and settings.overlays > 0 else set()
+    for k, (seq, fr) in enumerate(frames):
+        key = f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}"
+        if key in journal.done:
+            rows.append(journal.done[key])
+        else:
+            image = fr.image()
+            mask = fr.mask() if settings.query_masks == "dataset" else None
+            try:
+                res = pipe.estimate(image, fr.K, mask=mask)
+                status, T_init, T_est = res.status, res.T_init, res.T_cam_obj
+                info = {"initializer": res.initializer, "refiner": res.refiner, "timings": res.timings}
+            except PgposeError as e:
+                status, T_init, T_est, info = f"error: {e}", None, None, {"timings": {}}
+            row = {
+                "key": key, "variant": settings.variant, "object": obj.name, "seed": seed, "sequence": seq.name,
+                "frame": fr.index, "image": str(fr.image_path), "status": status, "symmetric": obj.symmetric,
+                "diameter": obj.diameter,
+                "T_gt": fr.T_cam_obj.tolist(),
+                "T_init": None if T_init is None else np.asarray(T_init).tolist(),
+                "T_est": None if T_est is None else np.asarray(T_est).tolist(),
+                "K": fr.K.tolist(),
+                **info,
+            }
+            for tag, T in (("init", T_init), ("refined", T_est)):
+                if T is None:
+                    row[tag] = None
+                else:
+                    errs = pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter, obj.symmetric)
+                    row[tag] = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for k, v in errs.items()}
+            journal.add(row)
+            rows.append(row)
+            if k in with_overlay:
+                write_eval_overlay(overlay_dir / obj.name / f"seed{seed}_{seq.name}_{fr.index:04d}.png", image, fr.K,
+                                   fr.T_cam_obj, T_est, obj.box3d, row)
+        if progress:
+            last = rows[-1]
+            ok = last["refined"]["adds_0.1d"] if last.get("refined") else False
+            progress(f"pose {obj.name}", k + 1, len(frames), {"acc": float(np.mean([bool(r["refined"] and r["refined"]["adds_0.1d"]) for r in rows])) * 100, "ok": ok})
+    return rows, {"object": obj.name, "seed": seed, "record": str(rec.path), "build_s": build_s,
+                  "build_timings": dict(rec.meta.timings)}
+
+
+def write_eval_overlay(path: Path, image: np.ndarray, K: np.ndarray, T_gt: np.ndarray, T_est: np.ndarray | None,
+                       box3d: np.ndarray, row: dict[str, Any]) -> None:
+    """Ground-truth box in white, the estimate in green (red when ADD(S) fails), with the error."""
+    from pgpose.pose.overlay import draw_pose
+    from pgpose.viz import write_png
+
+    out = draw_pose(image, K, T_gt, box3d, color=(255, 255, 255), thickness=1)
+    if T_est is not None:
+        ok = bool(row["refined"] and row["refined"]["adds_0.1d"])
+        out = draw_pose(out, K, T_est, box3d, color=(0, 220, 0) if ok else (230, 0, 0), thickness=2)
+        label = f"ADD(S) {100 * row['refined']['adds'] / row['diameter']:.1f}% d"
+    else:
+        label = row["status"]
+    import cv2
+
+    cv2.putText(out, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 0), 1, cv2.LINE_AA)
+    write_png(path, out)
+
+
+def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Per-object and average rates (%) for the initial and refined poses, mean ± std over seeds."""
+    out: dict[str, Any] = {"objects": {}, "average": {}}
+    objects = list(dict.fromkeys(r["object"] for r in rows))
+    seeds = sorted({r["seed"] for r in rows})
+
+    def rate(rs: list[dict], tag: str, key: str) -> float:
+        return 100.0 * float(np.mean([bool(r[tag] and r[tag][key]) for r in rs])) if rs else float("nan")
+
+    for o in objects:
+        res: dict[str, Any] = {}
+        for tag in ("init", "refined"):
+            for key in RATE_KEYS:
+                vals = [rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, key) for s in seeds]
+                res[f"{tag}/{key}"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))}
+        rs = [r for r in rows if r["object"] == o]
+        res["frames"] = len(rs) // max(len(seeds), 1)
+        res["failed"] = sum(1 for r in rs if r["status"] != "ok")
+        tim = [r.get("timings") or {} for r in rs]
+        for stage in sorted({k for t in tim for k in t}):
+            res[f"median_s/{stage}"] = float(np.median([t[stage] for t in tim if stage in t]))
+        out["objects"][o] = res
+    for tag in ("init", "refined"):
+        for key in RATE_KEYS:
+            per_seed = [float(np.mean([rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, key) for o in objects])) for s in seeds]
+            out["average"][f"{tag}/{key}"] = {"mean": float(np.mean(per_seed)), "std": float(np.std(per_seed))}
+    return out

@@ -1,0 +1,103 @@
+"""The ``pnp`` initialiser: correspondences -> PnP-RANSAC -> LM refinement, else retrieval.
+
+The correspondence source is pluggable (``features``: ``learned`` by default, or the classical
+``sift``/``orb``/``akaze``/``superpoint``). When the source cannot be built or attached (e.g.
+the record has no trained network), or PnP finds fewer than ``min_inliers`` inliers, the pose
+comes from the ``retrieval`` initialiser and :attr:`InitResult.fallback` says why.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pgpose import registry
+from pgpose.config import cfg_field
+from pgpose.errors import PgposeError
+from pgpose.initializers.base import InitResult, check_query
+from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
+from pgpose.initializers.solve import solve_pnp
+
+
+@dataclass
+class PnPConfig:
+    """Configuration of the ``pnp`` initialiser."""
+
+    features: str = cfg_field("learned", "correspondence source (registry kind 'correspondence'): learned, sift, akaze, ...")
+    correspondence: dict[str, Any] = cfg_field({}, "config of the correspondence source, e.g. {\"ratio\": 0.8}")
+    min_inliers: int = cfg_field(12, "fewer RANSAC inliers than this fall back to retrieval")
+    threshold_px: float = cfg_field(4.0, "RANSAC reprojection threshold in pixels of the working crop")
+    iterations: int = cfg_field(1000, "RANSAC iterations")
+    confidence: float = cfg_field(0.999, "RANSAC confidence")
+    solver: str = cfg_field("sqpnp", "minimal solver inside RANSAC: sqpnp, epnp, ap3p, p3p")
+    fallback: bool = cfg_field(True, "fall back to retrieval when PnP fails")
+    retrieval: RetrievalConfig = cfg_field(RetrievalConfig(), "settings of the retrieval fallback")
+    seed: int = cfg_field(0, "RANSAC seed")
+
+
+@registry.register("initializer", "pnp", config=PnPConfig)
+class PnPInitializer:
+    """2D-3D correspondences (learned or template keypoints) + PnP-RANSAC, retrieval fallback."""
+
+    name = "pnp"
+
+    def __init__(self, cfg: PnPConfig | None = None) -> None:
+        self.cfg = cfg or PnPConfig()
+        self.source: Any = None
+        self.source_error: str | None = None
+        self.retrieval = RetrievalInitializer(self.cfg.retrieval) if self.cfg.fallback else None
+
+    def attach(self, record: Any) -> None:
+        """Attach the correspondence source (errors are kept and reported by :meth:`initialize`)
+        and the retrieval fallback to ``record``."""
+        self.source, self.source_error = None, None
+        try:
+            src = registry.build("correspondence", self.cfg.features, self.cfg.correspondence)
+            src.attach(record)
+            self.source = src
+        except PgposeError as e:
+            self.source_error = f"correspondence source {self.cfg.features!r} unavailable: {e}"
+        if self.retrieval is not None:
+            self.retrieval.attach(record)
+
+    def initialize(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> InitResult:
+        """Initial pose of a query crop (see the module docstring).
+
+        Args:
+            image: (H, W, 3) uint8 RGB crop.
+            K: (3, 3) intrinsics of the crop.
+            mask: (H, W) bool object mask, when known (restricts keypoints; needed by retrieval).
+
+        Returns:
+            The PnP pose with its inlier count and reprojection error, or the retrieval pose
+            with ``fallback`` set.
+        """
+        t0 = time.perf_counter()
+        image, K, mask = check_query(image, K, mask, "initializer 'pnp'")
+        info: dict[str, Any] = {"features": self.cfg.features}
+        if self.source is None:
+            reason = self.source_error or "initializer 'pnp': attach(record) was not called"
+        else:
+            corr = self.source.correspond(image, K, mask)
+            info.update(corr.info)
+            info["correspondences"] = len(corr)
+            sol = solve_pnp(corr.pts2d, corr.pts3d, K, threshold_px=self.cfg.threshold_px,
+                            iterations=self.cfg.iterations, confidence=self.cfg.confidence,
+                            solver=self.cfg.solver, seed=self.cfg.seed)
+            n_in = int(sol.inliers.sum())
+            if sol.T_cam_obj is not None and n_in >= self.cfg.min_inliers:
+                return InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
+                                  score=n_in / max(len(corr), 1), seconds=time.perf_counter() - t0, info=info)
+            reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
+                      f"({len(corr)} {self.cfg.features} correspondences)")
+            info["inliers"] = n_in
+        if self.retrieval is None:
+            return InitResult(None, self.name, status=f"pnp failed: {reason}", seconds=time.perf_counter() - t0, info=info)
+        res = self.retrieval.initialize(image, K, mask)
+        res.fallback = reason
+        res.info = {**info, **res.info}
+        res.seconds = time.perf_counter() - t0
+        return res

@@ -1,0 +1,87 @@
+"""Drawing a pose on an image: the projected 3D box and the object's axes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pgpose.errors import ShapeError
+
+#: Corner pairs of a box whose corners are ordered by (x, y, z) sign bits, as ``box3d_corners.txt``.
+_EDGES = [(0, 1), (0, 2), (1, 3), (2, 3), (4, 5), (4, 6), (5, 7), (6, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
+
+
+def project(points: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray) -> np.ndarray:
+    """Continuous pixel coordinates of object-frame points.
+
+    Shape:
+        points (N, 3), K (3, 3), T_cam_obj (4, 4) -> (N, 2)
+    """
+    p = np.asarray(points, np.float64) @ T_cam_obj[:3, :3].T + T_cam_obj[:3, 3]
+    uv = p @ np.asarray(K, np.float64).T
+    return uv[:, :2] / np.clip(uv[:, 2:3], 1e-9, None)
+
+
+def box_edges(corners: np.ndarray) -> list[tuple[int, int]]:
+    """The 12 edges of an axis-aligned box given its 8 corners in any order.
+
+    Two corners share an edge when they differ in exactly one coordinate.
+
+    Shape:
+        corners (8, 3)
+    """
+    c = np.asarray(corners, np.float64)
+    if c.shape != (8, 3):
+        raise ShapeError(f"box_edges: expected (8, 3) corners, got {c.shape}")
+    lo, hi = c.min(0), c.max(0)
+    bits = (np.abs(c - hi) < np.abs(c - lo)).astype(int)
+    edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if np.abs(bits[i] - bits[j]).sum() == 1]
+    return edges if len(edges) == 12 else _EDGES
+
+
+def draw_pose(image: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray, box3d: np.ndarray,
+              axis_length: float | None = None, color: tuple[int, int, int] = (0, 255, 0), thickness: int = 2) -> np.ndarray:
+    """A copy of ``image`` with the projected box and the object's x/y/z axes (red/green/blue).
+
+    Args:
+        image: (H, W, 3) uint8 RGB.
+        K: (3, 3) intrinsics of ``image``.
+        T_cam_obj: (4, 4) pose.
+        box3d: (8, 3) box corners in the object frame.
+        axis_length: axis length in metres (default: half the box's largest extent).
+        color: RGB colour of the box.
+        thickness: line width in pixels.
+
+    Returns:
+        (H, W, 3) uint8 RGB.
+    """
+    out = np.ascontiguousarray(image.copy())
+    box3d = np.asarray(box3d, np.float64)
+    shift = 4  # sub-pixel drawing: coordinates in 1/16 px; OpenCV's pixel centres are integers
+    def pt(p: np.ndarray) -> tuple[int, int]:
+        return int(round((p[0] - 0.5) * 16)), int(round((p[1] - 0.5) * 16))
+
+    uv = project(box3d, K, T_cam_obj)
+    for i, j in box_edges(box3d):
+        cv2.line(out, pt(uv[i]), pt(uv[j]), color, thickness, cv2.LINE_AA, shift)
+    center = box3d.mean(0)
+    length = axis_length or 0.5 * float((box3d.max(0) - box3d.min(0)).max())
+    axes = project(np.vstack([center, center + np.eye(3) * length]), K, T_cam_obj)
+    for k, col in enumerate(((255, 0, 0), (0, 255, 0), (0, 0, 255))):
+        cv2.line(out, pt(axes[0]), pt(axes[k + 1]), col, thickness, cv2.LINE_AA, shift)
+    return out
+
+
+def write_overlay(path: str | Path, image: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray | None,
+                  box3d: np.ndarray, label: str = "") -> Path:
+    """Write the overlay PNG of a pose (the plain image with ``label`` when there is no pose)."""
+    out = image if T_cam_obj is None else draw_pose(image, K, T_cam_obj, box3d)
+    out = np.ascontiguousarray(out.copy())
+    if label:
+        cv2.putText(out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 0), 2, cv2.LINE_AA)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(out, cv2.COLOR_RGB2BGR))
+    return path

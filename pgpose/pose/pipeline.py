@@ -1,0 +1,136 @@
+"""``PosePipeline``: the online stage, from an RGB image to the object's 6D pose.
+
+Steps of :meth:`PosePipeline.estimate`:
+
+1. *segmentation*: the given mask, or the learned segmenter (localise in the full frame, then
+   segment the crop), see :mod:`pgpose.pose.query`;
+2. *crop*: a square window around the object with a margin, resized to the working size;
+   the crop's K is exact (:mod:`pgpose.pose.crop`), so the pose found in the crop is the pose
+   in the given image's camera;
+3. *init*: the variant's initialiser (``pnp`` with its retrieval fallback, or ``retrieval``);
+4. *refine*: the variant's refiner (``gs`` or ``none``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from pgpose.errors import ShapeError
+from pgpose.features.base import check_image
+from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
+from pgpose.pose.query import Localisation, QueryLocator
+from pgpose.pose.result import PoseResult
+from pgpose.types import check_K
+from pgpose.variants import ResolvedVariant, resolve
+
+
+class PosePipeline:
+    """Estimates the pose of one object (one record) in query images.
+
+    Args:
+        record: the object's :class:`~pgpose.record.ObjectRecord`.
+        variant: a :class:`~pgpose.variants.ResolvedVariant` or a variant string (``full``,
+            ``no-pnp``, ``pgs+retrieval+none`` ...); its initializer and refiner are used.
+        query_segmenter: ``learned``, ``dataset`` or ``none`` (see :mod:`pgpose.pose.query`).
+        overrides: ``slot.field=value`` overrides applied when ``variant`` is a string.
+        working_size: side of the square working crop in pixels.
+        margin: margin around the object's box on each side, as a fraction of its longer side.
+
+    Raises:
+        ConfigError / UnknownComponentError: a bad variant, override or query segmenter.
+    """
+
+    def __init__(self, record: Any, variant: ResolvedVariant | str = "full", query_segmenter: str = "learned",
+                 overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15) -> None:
+        self.record = record
+        self.variant = resolve(variant, list(overrides)) if isinstance(variant, str) else variant
+        self.working_size = int(working_size)
+        self.margin = float(margin)
+        self.locator = QueryLocator(record, query_segmenter)
+        self.initializer = self.variant.build("initializer")
+        self.initializer.attach(record)
+        self.refiner = self.variant.build("refiner")
+        self.refiner.attach(record)
+
+    def crop_for(self, K: np.ndarray, bbox: tuple[float, float, float, float]) -> Crop:
+        """The working crop around ``bbox`` (image K ``(3, 3)``)."""
+        return make_crop(K, *square_window(bbox, self.margin), self.working_size)
+
+    def estimate(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> PoseResult:
+        """Estimate the object's pose in one image.
+
+        Args:
+            image: (H, W, 3) uint8 RGB, a full camera frame or a crop.
+            K: (3, 3) intrinsics of ``image``.
+            mask: (H, W) bool object mask of ``image``, when known.
+
+        Returns:
+            The pose in ``image``'s camera and what each stage reported; ``status`` is ``"ok"``
+            or the reason there is no pose (object not found, initialiser failure).
+
+        Raises:
+            ShapeError: malformed image, K or mask.
+        """
+        t_all = time.perf_counter()
+        image = check_image(image, "PosePipeline.estimate")
+        K = check_K(K, "PosePipeline.estimate: K")
+        h, w = image.shape[:2]
+        if mask is not None:
+            mask = np.asarray(mask, bool)
+            if mask.shape != (h, w):
+                raise ShapeError(f"PosePipeline.estimate: mask of shape {mask.shape} does not match the image {(h, w)}")
+        timings: dict[str, float] = {}
+        notes: list[str] = []
+
+        def done(status: str, **kw: Any) -> PoseResult:
+            timings["total"] = time.perf_counter() - t_all
+            return PoseResult(status=status, timings=timings, notes=notes, **kw)
+
+        t = time.perf_counter()
+        if mask is not None:
+            loc = Localisation(mask_bbox(mask), mask, 1.0, "mask given")
+            if loc.bbox is None:
+                timings["segmentation"] = time.perf_counter() - t
+                return done("object not found: the given mask is empty", T_cam_obj=None, T_init=None)
+        else:
+            loc = self.locator.locate(image)
+            if self.locator.can_segment() and loc.bbox is None:
+                timings["segmentation"] = time.perf_counter() - t
+                notes.append(loc.note)
+                return done("object not found in the image", T_cam_obj=None, T_init=None)
+        notes.append(loc.note)
+        timings["segmentation"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        crop = self.crop_for(K, loc.bbox if loc.bbox is not None else (0.0, 0.0, float(w), float(h)))
+        crop_img = cut(image, crop)
+        crop_mask = cut(loc.mask, crop) if loc.mask is not None else None
+        timings["crop"] = time.perf_counter() - t
+        if crop_mask is None and self.locator.can_segment():
+            t = time.perf_counter()
+            crop_mask, score = self.locator.segment_crop(crop_img)
+            timings["segmentation"] += time.perf_counter() - t
+            notes.append(f"learned segmenter: crop mask score {score:.2f}")
+        if crop_mask is not None and not crop_mask.any():
+            return done("object not found: empty mask in the working crop", T_cam_obj=None, T_init=None, bbox=crop.bbox)
+
+        t = time.perf_counter()
+        init = self.initializer.initialize(crop_img, crop.K, crop_mask)
+        timings["init"] = time.perf_counter() - t
+        init_info = init.summary()
+        if init.fallback:
+            notes.append(f"pnp fell back to retrieval: {init.fallback}")
+        if init.T_cam_obj is None:
+            return done(init.status, T_cam_obj=None, T_init=None, initializer=init_info, bbox=crop.bbox)
+
+        t = time.perf_counter()
+        ref = self.refiner.refine(crop_img, crop.K, crop_mask, init.T_cam_obj)
+        timings["refine"] = time.perf_counter() - t
+        if ref.status != "ok":
+            notes.append(f"refiner {ref.name}: {ref.status}")
+        return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
+                    refiner=ref.summary(), bbox=crop.bbox)

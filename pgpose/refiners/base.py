@@ -1,0 +1,45 @@
+"""The common result of pose refiners (registry kind ``refiner``).
+
+Life cycle: ``ref = registry.build("refiner", name, cfg)``, ``ref.attach(record)`` once per
+object, then ``ref.refine(crop, K, mask, T_init)`` per query crop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class RefineResult:
+    """A refined pose and how the refinement went.
+
+    Attributes:
+        T_cam_obj: (4, 4) float64 refined object-to-camera pose (metres).
+        name: the refiner (``gs`` or ``none``).
+        loss: final loss at the finest resolution (NaN when nothing was optimised).
+        initial_loss: loss of the initial pose at the finest resolution (NaN likewise).
+        iterations: optimisation steps taken over all resolutions.
+        seconds: wall time.
+        status: ``"ok"`` or why the pose was returned unchanged.
+        info: per-term losses and per-stage iteration counts.
+    """
+
+    T_cam_obj: np.ndarray
+    name: str
+    loss: float = float("nan")
+    initial_loss: float = float("nan")
+    iterations: int = 0
+    seconds: float = 0.0
+    status: str = "ok"
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-friendly dict (the pose excluded; NaN becomes None)."""
+        def num(x: float) -> float | None:
+            return None if not np.isfinite(x) else round(float(x), 6)
+
+        return {"name": self.name, "final_loss": num(self.loss), "initial_loss": num(self.initial_loss),
+                "iterations": int(self.iterations), "seconds": round(float(self.seconds), 4), "status": self.status}

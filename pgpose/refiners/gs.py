@@ -1,0 +1,218 @@
+"""The ``gs`` refiner: render-and-compare on the pose with the object's Gaussians fixed.
+
+Only the 6 degrees of freedom move. The pose is ``T = C exp(xi) C^-1 T_init`` where ``C``
+translates to the object's centre in the camera of ``T_init``: the twist ``xi = (d * tau,
+omega)`` rotates about the object's centre (in camera-aligned axes) and translates by ``tau``
+object diameters, so rotation and translation steps have comparable scales for Adam.
+
+The loss (weights in :class:`GSRefinerConfig`) sums
+
+* a silhouette term (squared difference of the rendered alpha and the query mask),
+* a geometric term (chamfer distance of the rendered silhouette edges to the query mask's edges,
+  from a distance transform: it pulls from afar where the silhouettes do not overlap),
+* a photometric term invariant to a per-channel gain/bias (``1 - R^2`` of the best affine map
+  from render to query inside the mask), so the query's lighting need not match the
+  reference's: the silhouette terms carry the pose when appearance differs.
+
+It runs coarse to fine (render sizes ``sizes``), stops a stage when the loss has not improved
+by ``min_delta`` (relative) for ``patience`` steps, and returns the best pose seen.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from pgpose.config import cfg_field
+from pgpose.errors import ConfigError, PgposeError
+from pgpose.geometry import perturb_pose
+from pgpose.initializers.base import check_query
+from pgpose.refiners.base import RefineResult
+from pgpose.refiners.losses import (
+    affine_photometric_loss,
+    blur,
+    edge_distance_map,
+    edge_loss,
+    silhouette_loss,
+)
+from pgpose.registry import register
+from pgpose.render import rasterize
+from pgpose.types import check_pose
+
+
+@dataclass
+class GSRefinerConfig:
+    """Configuration of the ``gs`` refiner."""
+
+    sizes: list[int] = cfg_field([64, 128], "render sizes (longer crop side, px) of the coarse-to-fine stages")
+    iterations: list[int] = cfg_field([40, 25], "maximum Adam steps per stage")
+    lr_rotation: float = cfg_field(0.02, "Adam learning rate of the rotation increment (radians)")
+    lr_translation: float = cfg_field(0.01, "Adam learning rate of the translation increment (object diameters)")
+    silhouette_weight: float = cfg_field(1.0, "weight of the silhouette (dice) term")
+    edge_weight: float = cfg_field(5.0, "weight of the geometric term (edge chamfer, fraction of the crop side)")
+    photometric_weight: float = cfg_field(0.1, "weight of the gain/bias-invariant photometric term")
+    photometric_blur: float = cfg_field(1.0, "Gaussian blur (px) of render and query before the photometric term")
+    patience: int = cfg_field(8, "stop a stage after this many steps without improvement")
+    min_delta: float = cfg_field(1e-3, "relative loss decrease that counts as an improvement")
+    min_opacity: float = cfg_field(0.02, "Gaussians with lower opacity are not rendered")
+    backend: str = cfg_field("auto", "rasterizer backend")
+    device: str = cfg_field("cpu", "torch device: cpu or cuda")
+    threads: int = cfg_field(1, "torch intra-op CPU threads while refining (tensors are small: 1 avoids contention; 0 keeps)")
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` for inconsistent values."""
+        if len(self.sizes) != len(self.iterations) or not self.sizes:
+            raise ConfigError(f"refiner 'gs': sizes {self.sizes} and iterations {self.iterations} need the same, non-zero length")
+        if min(self.sizes) < 8:
+            raise ConfigError(f"refiner 'gs': render sizes must be >= 8 px, got {self.sizes}")
+
+
+@register("refiner", "gs", config=GSRefinerConfig)
+class GSRefiner:
+    """Render-and-compare pose refinement with Adam over a se(3) increment (Gaussians fixed)."""
+
+    name = "gs"
+
+    def __init__(self, cfg: GSRefinerConfig | None = None) -> None:
+        self.cfg = cfg or GSRefinerConfig()
+        self.cfg.check()
+        self._g: dict[str, torch.Tensor] | None = None
+        self._center = torch.zeros(3, dtype=torch.float64)
+        self._diameter = 1.0
+
+    def attach(self, record: Any) -> None:
+        """Keep the record's Gaussians (opaque enough ones), its box centre and diameter."""
+        meta = record.meta
+        center = np.asarray(meta.box3d).mean(axis=0) if meta.box3d is not None else None
+        self.attach_gaussians(record.gaussians, float(meta.diameter), center)
+
+    def attach_gaussians(self, gaussians: Any, diameter: float, center: np.ndarray | None = None) -> None:
+        """Use ``gaussians`` (a :class:`GaussianModel`) directly; ``center`` defaults to their mean."""
+        g = gaussians.detach()
+        keep = g.opacities > self.cfg.min_opacity
+        dev = torch.device(self.cfg.device)
+        self._g = {
+            "means": g.means[keep].float().to(dev),
+            "quats": g.quats[keep].float().to(dev),
+            "scales": g.scales[keep].float().to(dev),
+            "opacities": g.opacities[keep].float().to(dev),
+            "colors": g.sh[keep].float().to(dev),
+        }
+        c = g.means.double().mean(0).numpy() if center is None else np.asarray(center, np.float64)
+        self._center = torch.as_tensor(c, dtype=torch.float64)
+        self._diameter = float(diameter)
+
+    def _render(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
+        g = self._g
+        return rasterize(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"], K, T, size[0], size[1],
+                         backend=self.cfg.backend)
+
+    def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
+              dist: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        out = self._render(T.float(), K, size)
+        l_sil = silhouette_loss(out["alpha"], mask)
+        l_edge = edge_loss(out["alpha"], dist)
+        l_photo = affine_photometric_loss(blur(out["rgb"], self.cfg.photometric_blur), target, mask)
+        loss = self.cfg.silhouette_weight * l_sil + self.cfg.edge_weight * l_edge + self.cfg.photometric_weight * l_photo
+        return loss, {"silhouette": float(l_sil.detach()), "edge": float(l_edge.detach()), "photometric": float(l_photo.detach())}
+
+    def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray) -> RefineResult:
+        """Refine ``T_init`` against a query crop (see :meth:`_refine`; runs with ``cfg.threads``)."""
+        before = torch.get_num_threads()
+        if self.cfg.threads > 0:
+            torch.set_num_threads(self.cfg.threads)
+        try:
+            return self._refine(image, K, mask, T_init)
+        finally:
+            torch.set_num_threads(before)
+
+    def _refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray) -> RefineResult:
+        """Refine ``T_init`` against a query crop.
+
+        Args:
+            image: (H, W, 3) uint8 RGB crop.
+            K: (3, 3) intrinsics of the crop.
+            mask: (H, W) bool object mask of the crop; without one the pose is returned as is.
+            T_init: (4, 4) initial object-to-camera pose.
+
+        Returns:
+            The best pose found, its loss at the finest stage and the number of steps.
+        """
+        t0 = time.perf_counter()
+        if self._g is None:
+            raise PgposeError("refiner 'gs': call attach(record) before refine()")
+        image, K, mask = check_query(image, K, mask, "refiner 'gs'")
+        T0 = check_pose(T_init, "refiner 'gs': T_init")
+        if mask is None or not mask.any():
+            return RefineResult(T0.copy(), self.name, status="skipped: no query mask", seconds=time.perf_counter() - t0)
+        dev = torch.device(self.cfg.device)
+        h, w = image.shape[:2]
+        c_cam = T0[:3, :3] @ self._center.numpy() + T0[:3, 3]
+        C = torch.eye(4, dtype=torch.float64)
+        C[:3, 3] = torch.from_numpy(c_cam)
+        base = torch.linalg.inv(C) @ torch.from_numpy(T0)  # object pose relative to its centre
+        omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+        tau = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+
+        def pose() -> torch.Tensor:
+            xi = torch.cat((tau * self._diameter, omega))
+            return C @ perturb_pose(base, xi)
+
+        total_steps = 0
+        stage_info = []
+        best_xi = (omega.detach().clone(), tau.detach().clone())
+        first_loss = last_loss = float("nan")
+        terms: dict[str, float] = {}
+        for si, (size, iters) in enumerate(zip(self.cfg.sizes, self.cfg.iterations, strict=True)):
+            s = size / max(h, w)
+            sw, sh = max(1, round(w * s)), max(1, round(h * s))
+            Ks = K.copy()
+            Ks[0] *= sw / w
+            Ks[1] *= sh / h
+            Kt = torch.as_tensor(Ks, dtype=torch.float32, device=dev)
+            tgt = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+            m = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA)
+            tgt_t = blur(torch.from_numpy(tgt).to(dev), self.cfg.photometric_blur)
+            m_t = torch.from_numpy(m).to(dev)
+            dist_t = torch.from_numpy(edge_distance_map(m)).to(dev)
+            if si == len(self.cfg.sizes) - 1:
+                with torch.no_grad():
+                    omega.zero_()
+                    tau.zero_()
+                    first_loss = float(self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t)[0])
+            with torch.no_grad():
+                omega.copy_(best_xi[0])
+                tau.copy_(best_xi[1])
+            opt = torch.optim.Adam([{"params": [omega], "lr": self.cfg.lr_rotation},
+                                    {"params": [tau], "lr": self.cfg.lr_translation}])
+            best, since = float("inf"), 0
+            steps = 0
+            for it in range(iters + 1):
+                loss, terms_now = self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t)
+                val = float(loss.detach())
+                if val < best * (1.0 - self.cfg.min_delta):
+                    best, since = val, 0
+                    best_xi = (omega.detach().clone(), tau.detach().clone())
+                    terms = terms_now
+                else:
+                    since += 1
+                if it == iters or since >= self.cfg.patience:
+                    break
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                steps += 1
+            total_steps += steps
+            last_loss = best
+            stage_info.append({"size": size, "steps": steps, "loss": best})
+        with torch.no_grad():
+            omega.copy_(best_xi[0])
+            tau.copy_(best_xi[1])
+            T = pose().numpy()
+        return RefineResult(T, self.name, loss=last_loss, initial_loss=first_loss, iterations=total_steps,
+                            seconds=time.perf_counter() - t0, info={"stages": stage_info, "terms": terms})

@@ -1,0 +1,93 @@
+"""Render-and-compare losses of the GS-Refiner (differentiable w.r.t. the rendering)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Silhouette term: squared difference of rendered alpha and (soft) mask over the mask area.
+
+    ``sum (a - m)^2 / sum m``: 0 when they agree, ~2 when they do not overlap at all; unlike a
+    soft dice it is minimal exactly at ``a = m``, so blurred silhouette borders do not bias the
+    pose (e.g. towards a smaller, farther object).
+
+    Shape:
+        alpha (H, W), mask (H, W) -> ()
+    """
+    return ((alpha - mask) ** 2).sum() / (mask.sum() + 1.0)
+
+
+def blur(image: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:
+    """Separable Gaussian blur of an (H, W, C) image (zero padding), differentiable.
+
+    Shape:
+        image (H, W, C) -> (H, W, C)
+    """
+    r = max(1, int(round(2.5 * sigma)))
+    x = torch.arange(-r, r + 1, dtype=image.dtype, device=image.device)
+    k = torch.exp(-0.5 * (x / sigma) ** 2)
+    k = k / k.sum()
+    c = image.shape[2]
+    img = image.permute(2, 0, 1)[None]
+    img = F.conv2d(img, k.view(1, 1, 1, -1).expand(c, 1, 1, -1), padding=(0, r), groups=c)
+    img = F.conv2d(img, k.view(1, 1, -1, 1).expand(c, 1, -1, 1), padding=(r, 0), groups=c)
+    return img[0].permute(1, 2, 0)
+
+
+def edge_distance_map(mask: np.ndarray) -> np.ndarray:
+    """Distance of every pixel to the boundary of a soft mask, as a fraction of the image side.
+
+    Args:
+        mask: (H, W) float mask in [0, 1].
+
+    Returns:
+        (H, W) float32 distances (0 on the boundary).
+    """
+    m = (mask > 0.5).astype(np.uint8)
+    edge = cv2.morphologyEx(m, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0
+    if not edge.any():
+        return np.ones(m.shape, np.float32)
+    dt = cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, 3)
+    return (dt / float(max(m.shape))).astype(np.float32)
+
+
+def edge_loss(alpha: torch.Tensor, dist: torch.Tensor) -> torch.Tensor:
+    """Geometric term: mean distance of the rendered silhouette's edges to the query's edges.
+
+    The edge strength of the rendered alpha is its gradient magnitude (forward differences);
+    the loss is the edge-weighted mean of the query's boundary distance map (a chamfer
+    distance that pulls the whole contour, not only overlapping parts).
+
+    Shape:
+        alpha (H, W), dist (H, W) -> ()
+    """
+    gx = alpha[:-1, 1:] - alpha[:-1, :-1]
+    gy = alpha[1:, :-1] - alpha[:-1, :-1]
+    e = torch.sqrt(gx * gx + gy * gy + 1e-8)
+    return (e * dist[:-1, :-1]).sum() / (e.sum() + 1e-6)
+
+
+def affine_photometric_loss(rgb: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """Photometric term invariant to a per-channel gain and bias between render and query.
+
+    For each channel the best ``target ~ a * rgb + b`` over the weighted pixels is solved in
+    closed form; the loss is the unexplained fraction of the target's variance (``1 - R^2``),
+    so a global lighting change between the reference and the query costs nothing.
+
+    Shape:
+        rgb (H, W, 3), target (H, W, 3), weight (H, W) -> ()
+    """
+    w = weight[..., None]
+    sw = w.sum() + 1e-6
+    mr = (w * rgb).sum((0, 1)) / sw
+    mq = (w * target).sum((0, 1)) / sw
+    dr, dq = rgb - mr, target - mq
+    var_r = (w * dr * dr).sum((0, 1)) / sw
+    var_q = (w * dq * dq).sum((0, 1)) / sw
+    cov = (w * dr * dq).sum((0, 1)) / sw
+    explained = cov * cov / ((var_r + 1e-4) * (var_q + 1e-4))
+    return (1.0 - explained).mean()

@@ -1,0 +1,102 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pgpose.build import PROFILES, apply_profile, build_object, record_key
+from pgpose.data.onepose import read_object
+from pgpose.errors import ConfigError
+from pgpose.record import RecordStore
+
+#: Settings that make a build take seconds (tests check plumbing, not quality).
+TINY = [
+    "representation.iterations=24",
+    "representation.planar_iterations=8",
+    "representation.train_size=40",
+    "representation.init_points=400",
+    "representation.checkpoint_every=8",
+    "representation.fuse_views=6",
+    "points.render_size=40",
+    "points.max_views=6",
+]
+
+
+def tiny_overrides(variant="full"):
+    """TINY, minus fields the variant's representation or the registered stages do not have."""
+    from pgpose.build import stages
+
+    fields = apply_profile(variant, "quick")[0].configs["representation"]
+    keep = []
+    for o in TINY:
+        head, rest = o.split("=")[0].split(".", 1)
+        if (head == "representation" and rest in fields) or head in stages():
+            keep.append(o)
+    return keep
+
+
+def test_build_writes_a_complete_record(tiny_object, tmp_path):
+    obj = read_object(tiny_object)
+    store = RecordStore(tmp_path)
+    rec = build_object(obj, "full", store=store, seed=0, profile="quick", overrides=tiny_overrides())
+    names = {p.name for p in rec.path.iterdir()}
+    assert {"meta.json", "gaussians.ply", "points.ply", "planes.json"} <= names
+    meta = json.loads((rec.path / "meta.json").read_text())
+    assert meta["variant"]["components"]["representation"] == "pgs"
+    assert meta["seed"] == 0 and meta["format_version"] == 1 and "fit" in meta["timings"]
+    assert rec.gaussians.num > 0 and len(rec.points) > 0
+    # the points lie on the object: inside its (slightly grown) box
+    lo, hi = obj.box3d.min(0), obj.box3d.max(0)
+    pad = 0.1 * (hi - lo)
+    inside = np.all((rec.points.points >= lo - pad) & (rec.points.points <= hi + pad), axis=1)
+    assert inside.mean() > 0.95
+    # no checkpoints left once committed
+    assert not store.checkpoint_dir(obj.name, rec.meta.key).names()
+
+
+def test_variants_sharing_a_representation_share_the_record(tiny_object):
+    a, sa = apply_profile("full", "quick")
+    b, sb = apply_profile("no-refiner", "quick")
+    c, sc = apply_profile("no-coplanarity", "quick")
+    assert record_key(a, sa) == record_key(b, sb)
+    assert record_key(a, sa) != record_key(c, sc)
+    assert record_key(*apply_profile("full", "default")) != record_key(a, sa)
+
+
+def test_profile_and_override_errors():
+    with pytest.raises(ConfigError, match="unknown build profile"):
+        apply_profile("full", "fastest")
+    with pytest.raises(ConfigError, match="has no field"):
+        apply_profile("full", "quick", ["points.nonsense=1"])
+    assert "quick" in PROFILES and "default" in PROFILES
+
+
+def test_interrupted_build_resumes_to_the_same_record(tiny_object, tmp_path, monkeypatch):
+    from pgpose.representations import trainer as trainer_mod
+
+    obj = read_object(tiny_object)
+    over = tiny_overrides("no-planar")
+    ref = build_object(obj, "no-planar", store=RecordStore(tmp_path / "a"), seed=1, profile="quick", overrides=over)
+
+    store = RecordStore(tmp_path / "b")
+    real_step = trainer_mod.GaussianTrainer.step
+    calls = {"n": 0}
+
+    def flaky_step(self):
+        calls["n"] += 1
+        if calls["n"] == 13:  # after the checkpoint at step 8
+            raise KeyboardInterrupt
+        return real_step(self)
+
+    monkeypatch.setattr(trainer_mod.GaussianTrainer, "step", flaky_step)
+    with pytest.raises(KeyboardInterrupt):
+        build_object(obj, "no-planar", store=store, seed=1, profile="quick", overrides=over)
+    key = ref.meta.key
+    assert not store.exists(obj.name, key)  # no half-written record
+    assert "vanilla" in store.checkpoint_dir(obj.name, key).names()
+    monkeypatch.setattr(trainer_mod.GaussianTrainer, "step", real_step)
+    again = build_object(obj, "no-planar", store=store, seed=1, profile="quick", overrides=over)
+    g0, g1 = ref.gaussians, again.gaussians
+    assert g0.num == g1.num
+    assert np.allclose(g0.means.numpy(), g1.means.numpy(), atol=1e-6)

@@ -1,0 +1,107 @@
+"""`pgpose pose` through the real CLI entry point, on a toy record in a temporary store."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from pgpose.cli.main import main
+
+from pgpose.pose.toy import render_view, write_toy_record
+from pgpose.record import RecordStore
+from pgpose.templates import TemplatesConfig, look_at
+
+K = np.array([[300.0, 0, 80.0], [0, 300.0, 62.0], [0, 0, 1]])
+FAST = ["--set", "refiner=none"]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    root = tmp_path_factory.mktemp("pose_cli")
+    store = RecordStore(root / "store")
+    rec = write_toy_record(store.path_for("toybox", "toy-1"), per_metre=250.0, templates=TemplatesConfig(count=24, size=64))
+    imgs, masks, kdir = root / "img", root / "mask", root / "K"
+    for d in (imgs, masks, kdir):
+        d.mkdir()
+    for i, eye in enumerate(([0.25, 0.1, 0.2], [-0.2, 0.2, 0.15])):
+        T = look_at(np.array(eye), np.zeros(3), np.array([0.0, 0, 1]))
+        img, m = render_view(rec.gaussians, K, T, 160, 128, background=np.full((128, 160, 3), 90, np.uint8))
+        cv2.imwrite(str(imgs / f"{i}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        cv2.imwrite(str(masks / f"{i}.png"), m.astype(np.uint8) * 255)
+        np.savetxt(kdir / f"{i}.txt", K)
+    (root / "K.txt").write_text("\n".join(" ".join(f"{v:.6f}" for v in row) for row in K))
+    (root / "intrinsics.txt").write_text(f"fx: {K[0, 0]}\nfy: {K[1, 1]}\ncx: {K[0, 2]}\ncy: {K[1, 2]}\n")
+    (root / "bad_K.txt").write_text("1 0 0\n0 1 0\n")
+    (root / "broken.png").write_bytes(b"not a png")
+    return {"root": root, "store": str(root / "store"), "imgs": imgs, "masks": masks, "kdir": kdir}
+
+
+def _run(capsys, args: list[str]) -> tuple[int, list[dict], str]:
+    rc = main(["pose", *args])
+    out = capsys.readouterr()
+    rows = [json.loads(line) for line in out.out.splitlines() if line.startswith("{")]
+    assert "Traceback" not in out.err
+    return rc, rows, out.err
+
+
+@pytest.mark.parametrize("kform", ["folder", "file", "onepose"])
+def test_json_output_and_intrinsics_forms(setup, capsys, kform) -> None:
+    kpath = {"folder": setup["kdir"], "file": setup["root"] / "K.txt", "onepose": setup["root"] / "intrinsics.txt"}[kform]
+    rc, rows, err = _run(capsys, [str(setup["imgs"]), "--object", "toybox", "--store", setup["store"], "--json",
+                                  "--intrinsics", str(kpath), "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 0 and len(rows) == 2
+    for row in rows:
+        assert set(row) >= {"image", "T_cam_obj", "status", "initializer", "refiner", "timings"}
+        assert row["status"] == "ok" and np.asarray(row["T_cam_obj"]).shape == (4, 4)
+        assert row["initializer"]["name"] == "retrieval" and "inliers" in row["initializer"]
+        assert row["refiner"]["name"] == "none" and "final_loss" in row["refiner"] and "iterations" in row["refiner"]
+        assert {"segmentation", "crop", "init", "refine"} <= set(row["timings"])
+    assert "using the newest record" in err
+
+
+def test_overlays_and_default_intrinsics(setup, capsys, tmp_path) -> None:
+    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"],
+                                  "--mask-dir", str(setup["masks"]), "--out", str(tmp_path), *FAST])
+    assert rc == 0 and (tmp_path / "0.png").is_file()
+    assert "reference intrinsics" in err
+
+
+def test_gs_refiner_runs_from_the_cli(setup, capsys) -> None:
+    rc, rows, _ = _run(capsys, [str(setup["imgs"] / "1.png"), "--object", "toybox", "--store", setup["store"], "--json",
+                                "--intrinsics", str(setup["root"] / "K.txt"), "--mask-dir", str(setup["masks"]),
+                                "--set", "refiner.sizes=[64]", "--set", "refiner.iterations=[3]"])
+    assert rc == 0 and rows[0]["refiner"]["name"] == "gs" and rows[0]["refiner"]["iterations"] <= 3
+
+
+def test_unreadable_image_is_a_status(setup, capsys) -> None:
+    args = ["--object", "toybox", "--store", setup["store"], "--json", "--mask-dir", str(setup["masks"]), *FAST]
+    rc, rows, _ = _run(capsys, [str(setup["root"] / "broken.png"), *args])
+    assert rc == 1 and "not a readable image" in rows[0]["status"] and rows[0]["T_cam_obj"] is None
+    rc, rows, _ = _run(capsys, [str(setup["root"] / "broken.png"), str(setup["imgs"] / "0.png"), *args])
+    assert rc == 0 and [r["T_cam_obj"] is None for r in rows] == [True, False]
+
+
+def test_object_not_found_is_a_status(setup, capsys, tmp_path) -> None:
+    cv2.imwrite(str(tmp_path / "0.png"), np.zeros((128, 160), np.uint8))
+    rc, rows, _ = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
+                                "--mask-dir", str(tmp_path), *FAST])
+    assert rc == 1 and "not found" in rows[0]["status"]
+
+
+def test_unknown_object_lists_known(setup, capsys) -> None:
+    rc, _, err = _run(capsys, [str(setup["imgs"]), "--object", "teapot", "--store", setup["store"]])
+    assert rc == 2 and "teapot" in err and "toybox" in err
+
+
+def test_bad_K_file(setup, capsys) -> None:
+    rc, _, err = _run(capsys, [str(setup["imgs"]), "--object", "toybox", "--store", setup["store"],
+                               "--intrinsics", str(setup["root"] / "bad_K.txt")])
+    assert rc == 2 and "3x3" in err
+
+
+def test_variant_picks_a_record(setup, capsys) -> None:
+    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
+                                  "--variant", "no-refiner", "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 0 and "no record built for variant 'no-refiner'" in err

@@ -1,0 +1,84 @@
+"""PnP-RANSAC on synthetic correspondences and the ``pnp`` initialiser with its fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers_init import query_view, rot_err_deg
+
+from pgpose import registry
+from pgpose.initializers import PnPConfig, PnPInitializer, solve_pnp
+from pgpose.templates import look_at
+
+
+def test_solve_pnp_recovers_pose_with_noise_and_outliers(rng) -> None:
+    T = look_at(np.array([0.2, -0.3, 0.25]), np.zeros(3), np.array([0.0, 0, 1]))
+    K = np.array([[300.0, 0, 70.0], [0, 310.0, 60.0], [0, 0, 1]])
+    pts = rng.uniform(-0.05, 0.05, (200, 3))
+    pc = pts @ T[:3, :3].T + T[:3, 3]
+    uv = pc @ K.T
+    uv = uv[:, :2] / uv[:, 2:] + rng.normal(0, 0.5, (200, 2))
+    out = rng.random(200) < 0.4
+    uv[out] = rng.uniform(0, 128, (out.sum(), 2))
+    sol = solve_pnp(uv, pts, K, threshold_px=3.0, seed=1)
+    assert sol.T_cam_obj is not None
+    assert rot_err_deg(sol.T_cam_obj[:3, :3], T[:3, :3]) < 0.5
+    assert np.linalg.norm(sol.T_cam_obj[:3, 3] - T[:3, 3]) < 2e-3
+    assert sol.inliers[~out].mean() > 0.95 and sol.inliers[out].mean() < 0.1
+    assert sol.reproj_error_px < 1.5
+    again = solve_pnp(uv, pts, K, threshold_px=3.0, seed=1)
+    np.testing.assert_array_equal(again.T_cam_obj, sol.T_cam_obj)  # seeded
+
+
+def test_solve_pnp_too_few_points() -> None:
+    sol = solve_pnp(np.zeros((3, 2)), np.zeros((3, 3)), np.eye(3))
+    assert sol.T_cam_obj is None and not sol.inliers.any()
+
+
+def test_pnp_with_sift_recovers_a_template_view(toy_record) -> None:
+    img, mask, K, T = query_view(toy_record, 6, 0.0, size=64, offset=(0, 0, 0))
+    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6))
+    init.attach(toy_record)
+    res = init.initialize(img, K, mask)
+    assert res.name == "pnp" and res.fallback is None and res.inliers >= 6
+    assert rot_err_deg(res.T_cam_obj[:3, :3], T[:3, :3]) < 5.0
+    assert np.linalg.norm(res.T_cam_obj[:3, 3] - T[:3, 3]) < 0.01
+
+
+def test_missing_source_falls_back_to_retrieval_with_reason(toy_record) -> None:
+    init = registry.build("initializer", "pnp")  # default features: learned (no network in the toy record)
+    init.attach(toy_record)
+    img, mask, K, _ = query_view(toy_record, 3, 0.0)
+    res = init.initialize(img, K, mask)
+    assert res.name == "retrieval" and res.T_cam_obj is not None
+    assert "'learned' unavailable" in res.fallback
+
+
+def test_too_few_inliers_falls_back_with_reason(toy_record) -> None:
+    init = PnPInitializer(PnPConfig(features="sift", min_inliers=10_000))
+    init.attach(toy_record)
+    img, mask, K, _ = query_view(toy_record, 3, 0.0)
+    res = init.initialize(img, K, mask)
+    assert res.name == "retrieval" and "min_inliers=10000" in res.fallback
+    no_fb = PnPInitializer(PnPConfig(features="sift", min_inliers=10_000, fallback=False))
+    no_fb.attach(toy_record)
+    res = no_fb.initialize(img, K, mask)
+    assert res.T_cam_obj is None and res.status.startswith("pnp failed")
+
+
+def test_retrieval_fallback_without_mask_reports_status(toy_record) -> None:
+    init = registry.build("initializer", "pnp", features="sift", min_inliers=10_000)
+    init.attach(toy_record)
+    img, _, K, _ = query_view(toy_record, 3, 0.0)
+    res = init.initialize(img, K, None)
+    assert res.T_cam_obj is None and "mask" in res.status
+
+
+@pytest.mark.parametrize("solver", ["sqpnp", "epnp"])
+def test_solvers(solver, rng) -> None:
+    T = look_at(np.array([0.0, -0.3, 0.2]), np.zeros(3), np.array([0.0, 0, 1]))
+    K = np.array([[200.0, 0, 64], [0, 200, 64], [0, 0, 1]])
+    pts = rng.uniform(-0.05, 0.05, (30, 3))
+    uv = (pts @ T[:3, :3].T + T[:3, 3]) @ K.T
+    sol = solve_pnp(uv[:, :2] / uv[:, 2:], pts, K, solver=solver)
+    assert rot_err_deg(sol.T_cam_obj[:3, :3], T[:3, :3]) < 0.1

@@ -1,0 +1,82 @@
+"""PosePipeline on crops and on full frames, statuses, overlays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pgpose.pose import PosePipeline, cut, draw_pose, make_crop, mask_bbox, square_window, write_overlay
+from pgpose.pose.toy import render_view
+from pgpose.templates import load_templates
+
+FAST = ["refiner.sizes=[64]", "refiner.iterations=[3]"]
+
+
+def _rot_err(Ra, Rb) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(Ra.T @ Rb) - 1) / 2, -1, 1))))
+
+
+@pytest.fixture(scope="module")
+def frame(toy_record):
+    """A 480x360 frame with the object small and off-centre, on a noisy background."""
+    tpl = load_templates(toy_record)
+    T = tpl.T_cam_obj[9].copy()
+    T[:3, 3] += [0.04, -0.03, 0.25]  # farther and to the side
+    K = np.array([[420.0, 0, 250.0], [0, 410.0, 170.0], [0, 0, 1]])
+    bg = np.random.default_rng(0).integers(60, 120, (360, 480, 3)).astype(np.uint8)
+    img, mask = render_view(toy_record.gaussians, K, T, 480, 360, background=bg)
+    return img, mask, K, T
+
+
+def test_crop_and_full_frame_give_the_same_pose(toy_record, frame) -> None:
+    img, mask, K, T = frame
+    bb = mask_bbox(mask)
+    assert (bb[2] - bb[0]) < 480 / 4  # the object is small in the frame
+    pipe = PosePipeline(toy_record, "pgs+retrieval+none", query_segmenter="dataset")
+    full = pipe.estimate(img, K, mask)
+    crop = make_crop(K, *square_window(bb, 0.4), 160)
+    part = pipe.estimate(cut(img, crop), crop.K, cut(mask, crop))
+    assert full.status == "ok" and part.status == "ok"
+    assert _rot_err(full.T_cam_obj[:3, :3], part.T_cam_obj[:3, :3]) < 4.5  # two steps of the 2-degree search
+    assert np.linalg.norm(full.T_cam_obj[:3, 3] - part.T_cam_obj[:3, 3]) < 0.01 * np.linalg.norm(T[:3, 3])
+    assert _rot_err(full.T_cam_obj[:3, :3], T[:3, :3]) < 6.0  # and it is the right pose
+    assert set(full.timings) >= {"segmentation", "crop", "init", "refine", "total"}
+    x0, y0, x1, y1 = full.bbox
+    assert x0 <= bb[0] and y0 <= bb[1] and x1 >= bb[2] and y1 >= bb[3]
+
+
+def test_full_variant_reports_fallback_and_refiner(toy_record, frame) -> None:
+    img, mask, K, _ = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    res = pipe.estimate(img, K, mask)
+    d = res.to_dict()
+    assert d["status"] == "ok" and np.asarray(d["T_cam_obj"]).shape == (4, 4)
+    assert d["initializer"]["name"] == "retrieval" and "learned" in d["initializer"]["fallback"]
+    assert d["refiner"]["name"] == "gs" and d["refiner"]["iterations"] <= 3
+    assert any("fell back" in n for n in d["notes"])
+
+
+def test_statuses_without_object(toy_record, frame) -> None:
+    img, mask, K, _ = frame
+    pipe = PosePipeline(toy_record, "pgs+retrieval+none", query_segmenter="dataset")
+    res = pipe.estimate(img, K, np.zeros_like(mask))
+    assert res.T_cam_obj is None and "not found" in res.status
+    res = pipe.estimate(img, K, None)  # no mask: whole image, retrieval cannot run
+    assert res.T_cam_obj is None and "mask" in res.status and "whole image" in res.notes[0]
+
+
+def test_learned_segmenter_missing_is_reported(toy_record) -> None:
+    pipe = PosePipeline(toy_record, "pgs+retrieval+none", query_segmenter="learned")
+    assert pipe.locator.unavailable and "corrnet.pt" in pipe.locator.unavailable
+
+
+def test_overlay(tmp_path, toy_record, frame) -> None:
+    img, mask, K, T = frame
+    out = draw_pose(img, K, T, toy_record.meta.box3d)
+    changed = np.any(out != img, axis=2)
+    bb = mask_bbox(mask)
+    ys, xs = np.nonzero(changed)
+    assert changed.sum() > 100
+    assert xs.min() > bb[0] - 40 and xs.max() < bb[2] + 40  # drawn around the object
+    p = write_overlay(tmp_path / "o.png", img, K, None, toy_record.meta.box3d, "no pose")
+    assert p.is_file()

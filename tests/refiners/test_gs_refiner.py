@@ -1,0 +1,109 @@
+"""The ``gs`` refiner converges from perturbed poses; ``none`` returns its input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pgpose import registry
+from pgpose.geometry import so3_exp
+from pgpose.pose.toy import render_view
+from pgpose.refiners import GSRefiner, GSRefinerConfig
+from pgpose.refiners.losses import (
+    affine_photometric_loss,
+    blur,
+    edge_distance_map,
+    edge_loss,
+    silhouette_loss,
+)
+from pgpose.templates import look_at
+
+K = np.array([[190.0, 0, 62.0], [0, 190.0, 66.0], [0, 0, 1]])
+
+
+def _errors(T: np.ndarray, T_gt: np.ndarray) -> tuple[float, float]:
+    c = (np.trace(T[:3, :3].T @ T_gt[:3, :3]) - 1) / 2
+    return float(np.degrees(np.arccos(np.clip(c, -1, 1)))), float(np.linalg.norm(T[:3, 3] - T_gt[:3, 3]))
+
+
+def _perturb(T: np.ndarray, axis: np.ndarray, deg: float, shift: np.ndarray) -> np.ndarray:
+    """Rotate about the object's origin (the box centre) and shift in the camera frame."""
+    R = so3_exp(torch.tensor(axis / np.linalg.norm(axis) * np.radians(deg))).numpy()
+    out = T.copy()
+    out[:3, :3] = R @ T[:3, :3]
+    out[:3, 3] = T[:3, 3] + shift
+    return out
+
+
+@pytest.fixture(scope="module")
+def scene(toy_record):
+    T_gt = look_at(np.array([0.18, -0.22, 0.16]), np.zeros(3), np.array([0.0, 0, 1]))
+    img, mask = render_view(toy_record.gaussians, K, T_gt, 128, 128)
+    relit = np.clip(img.astype(np.float32) * np.array([0.6, 0.8, 1.25]) + 10, 0, 255).astype(np.uint8)
+    return relit, mask, T_gt
+
+
+CFG = dict(sizes=[64, 128], iterations=[30, 20])
+
+
+@pytest.mark.parametrize(("axis", "deg", "shift"), [((1, 0.3, 0), 12.0, (0.01, -0.005, 0.0)),
+                                                    ((0, 0.2, 1), 15.0, (-0.008, 0.0, 0.015))])
+def test_gs_refiner_reduces_the_error_under_other_lighting(toy_record, scene, axis, deg, shift) -> None:
+    img, mask, T_gt = scene
+    T0 = _perturb(T_gt, np.array(axis, float), deg, np.array(shift))
+    ref = registry.build("refiner", "gs", CFG)
+    ref.attach(toy_record)
+    res = ref.refine(img, K, mask, T0)
+    r0, t0 = _errors(T0, T_gt)
+    r1, t1 = _errors(res.T_cam_obj, T_gt)
+    assert r1 < 0.4 * r0 and t1 < 0.4 * t0, (r0, t0, r1, t1)
+    assert res.loss < res.initial_loss and 0 < res.iterations <= sum(CFG["iterations"])
+    assert res.status == "ok" and set(res.info["terms"]) == {"silhouette", "edge", "photometric"}
+
+
+def test_gs_refiner_is_deterministic_and_keeps_a_good_pose(toy_record, scene) -> None:
+    img, mask, T_gt = scene
+    ref = GSRefiner(GSRefinerConfig(sizes=[128], iterations=[8], patience=3))
+    ref.attach(toy_record)
+    a = ref.refine(img, K, mask, T_gt)
+    b = ref.refine(img, K, mask, T_gt)
+    np.testing.assert_array_equal(a.T_cam_obj, b.T_cam_obj)
+    r, t = _errors(a.T_cam_obj, T_gt)
+    assert r < 1.5 and t < 2e-3
+
+
+def test_gs_refiner_without_mask_returns_input(toy_record, scene) -> None:
+    img, _, T_gt = scene
+    ref = registry.build("refiner", "gs", CFG)
+    ref.attach(toy_record)
+    res = ref.refine(img, K, None, T_gt)
+    np.testing.assert_array_equal(res.T_cam_obj, T_gt)
+    assert "no query mask" in res.status
+
+
+def test_none_refiner_returns_input(scene) -> None:
+    _, _, T_gt = scene
+    res = registry.build("refiner", "none").refine(np.zeros((4, 4, 3), np.uint8), K, None, T_gt)
+    np.testing.assert_array_equal(res.T_cam_obj, T_gt)
+    assert res.iterations == 0
+
+
+def test_losses() -> None:
+    m = torch.zeros(16, 16)
+    m[4:12, 4:12] = 1
+    assert float(silhouette_loss(m, m)) == 0.0 and float(silhouette_loss(torch.zeros_like(m), m)) > 0.9
+    dist = torch.from_numpy(edge_distance_map(m.numpy()))
+    shifted = torch.roll(m, 3, dims=1)
+    assert float(edge_loss(m, dist)) < float(edge_loss(shifted, dist))
+    rgb = torch.rand(16, 16, 3)
+    target = rgb * torch.tensor([0.5, 1.5, 0.8]) + 0.1  # gain and bias per channel
+    assert float(affine_photometric_loss(rgb, target, m)) < 1e-2
+    assert float(affine_photometric_loss(torch.rand(16, 16, 3), target, m)) > 0.5
+    # gradients are finite differences' match (float64)
+    a = torch.rand(8, 8, dtype=torch.float64, requires_grad=True)
+    mm = torch.rand(8, 8, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda x: silhouette_loss(x, mm), (a,))
+    assert torch.autograd.gradcheck(lambda x: blur(x[..., None], 1.0), (a,))
+    assert float(blur(torch.ones(9, 9, 1))[4, 4, 0]) == pytest.approx(1.0)
+    assert torch.autograd.gradcheck(lambda x: edge_loss(x, mm), (a,))
