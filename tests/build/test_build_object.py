@@ -20,6 +20,15 @@ TINY = [
     "representation.fuse_views=6",
     "points.render_size=40",
     "points.max_views=6",
+    "templates.count=6",
+    "templates.size=32",
+    "corrnet.size=32",
+    "corrnet.width=4",
+    "corrnet.bank_views=4",
+    "corrnet.pool_size=4",
+    "corrnet.iterations=2",
+    "corrnet.batch_size=2",
+    "corrnet.val_views=2",
 ]
 
 

@@ -1,0 +1,34 @@
+"""Configuration of the per-object correspondence network (build stage ``corrnet``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pgpose.config import cfg_field
+
+
+@dataclass
+class CorrNetConfig:
+    """CorrNet training at build time (data synthesis, network, optimiser, budget)."""
+
+    size: int = cfg_field(128, "network input side in pixels (multiple of 16); crops are resized to it")
+    width: int = cfg_field(16, "U-Net channels at the first level (16 -> ~0.39M parameters, 24 -> ~0.87M)")
+    bank_views: int = cfg_field(400, "poses pre-rendered from the Gaussians (rgb, alpha, coordinates, normals)")
+    pool_size: int = cfg_field(256, "background tiles (bundled photos + procedural textures)")
+    iterations: int = cfg_field(700, "training iterations (Adam steps)")
+    batch_size: int = cfg_field(16, "crops per iteration")
+    lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations)")
+    weight_decay: float = cfg_field(1e-4, "Adam weight decay")
+    max_seconds: float = cfg_field(240.0, "wall-clock cap of the training loop (0 = none); hitting it stops early "
+                                          "and makes the weights depend on the machine's speed")
+    threads: int = cfg_field(1, "torch threads while training (1 is fastest on a shared 2-core machine; results "
+                                  "are reproducible for a fixed value)")
+    cone_deg: float = cfg_field(25.0, "training views lie within this angle of a reference viewing direction")
+    roll_deg: float = cfg_field(15.0, "random in-plane rotation range (+-) on top of the reference roll")
+    small_fraction: float = cfg_field(0.1, "fraction of zoomed-out views (object 12-45% of the crop) for localisation")
+    relight_p: float = cfg_field(0.8, "probability of relighting a crop with random lights on the rendered normals")
+    occlude_p: float = cfg_field(0.35, "probability of a random occluder over the object")
+    augment: float = cfg_field(1.0, "strength of the photometric augmentation (0 = none)")
+    sym_steps: int = cfg_field(36, "rotations about the symmetry axis in the min-over-symmetries loss")
+    val_views: int = cfg_field(32, "held-out synthetic crops for the reported validation mask IoU")
+    backend: str = cfg_field("cpu", "rasterizer backend of the bank renders")

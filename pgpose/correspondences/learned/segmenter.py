@@ -1,0 +1,140 @@
+"""Learned query segmentation and localisation with the object's CorrNet mask head."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pgpose.config import cfg_field
+from pgpose.correspondences.learned.model import CorrNetModel
+from pgpose.correspondences.learned.network import DIVISOR
+from pgpose.errors import PgposeError, ShapeError
+
+
+@dataclass
+class LearnedSegmenterConfig:
+    """Query segmentation and full-frame localisation by the object's CorrNet."""
+
+    threshold: float = cfg_field(0.5, "object probability threshold")
+    scales: tuple[int, ...] = cfg_field((256, 384), "longer side (pixels) of the full frame fed to the network")
+    margin: float = cfg_field(1.25, "crop side around the coarse detection, as a multiple of its larger side")
+    min_score: float = cfg_field(0.5, "a coarse detection needs this mean object probability")
+
+
+def _check_image(image: np.ndarray, where: str) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ShapeError(f"{where}: expected an (H, W, 3) uint8 RGB image, got {image.shape} {image.dtype}")
+    return image
+
+
+def _largest_component(binary: np.ndarray, prob: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Mask of the connected component with the largest probability mass, and its mean probability."""
+    n, labels, _, _ = cv2.connectedComponentsWithStats(binary.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return None, 0.0
+    mass = np.bincount(labels.ravel(), weights=prob.ravel(), minlength=n)[1:]
+    k = int(np.argmax(mass)) + 1
+    comp = labels == k
+    return comp, float(prob[comp].mean())
+
+
+class LearnedSegmenter:
+    """Segments and localises the object a record was built for.
+
+    Usage: ``seg = LearnedSegmenter(); seg.attach(record); mask, score = seg.segment(crop)``
+    or ``bbox, score = seg.localize(full_frame)``.
+
+    Args:
+        cfg: thresholds and scales.
+    """
+
+    def __init__(self, cfg: LearnedSegmenterConfig | None = None) -> None:
+        self.cfg = cfg or LearnedSegmenterConfig()
+        self.model: CorrNetModel | None = None
+
+    def attach(self, record: Any) -> None:
+        """Load the record's CorrNet.
+
+        Raises:
+            RecordError: the record was built without the correspondence network.
+        """
+        self.model = CorrNetModel.from_record(record)
+
+    def _model(self) -> CorrNetModel:
+        if self.model is None:
+            raise PgposeError("LearnedSegmenter: call attach(record) first")
+        return self.model
+
+    def segment(self, image: np.ndarray) -> tuple[np.ndarray, float]:
+        """Object mask of a crop around the object.
+
+        Args:
+            image: (H, W, 3) uint8 RGB crop.
+
+        Returns:
+            ``(mask (H, W) bool, score)``; the score is the mean object probability inside the
+            mask (0 when the mask is empty).
+        """
+        image = _check_image(image, "LearnedSegmenter.segment")
+        pred = self._model().predict(image)
+        H, W = image.shape[:2]
+        prob = cv2.resize(pred.prob.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        mask = prob > self.cfg.threshold
+        return mask, float(prob[mask].mean()) if mask.any() else 0.0
+
+    def localize(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
+        """Bounding box of the object in a full camera frame.
+
+        The network runs on the downscaled frame at each of ``cfg.scales``; the connected
+        component with the most probability mass (over all scales) gives a coarse box, and the
+        square crop around it is segmented again at the network's resolution for the final box.
+
+        Args:
+            image: (H, W, 3) uint8 RGB frame.
+
+        Returns:
+            ``((x0, y0, x1, y1), score)`` in the frame's pixel coordinates (edges, continuous
+            convention); score 0 and the whole frame when nothing is found.
+        """
+        image = _check_image(image, "LearnedSegmenter.localize")
+        model = self._model()
+        H, W = image.shape[:2]
+        best: tuple[float, tuple[float, float, float, float]] | None = None
+        for side in self.cfg.scales:
+            s = side / max(H, W)
+            w = max(DIVISOR, int(round(W * s / DIVISOR)) * DIVISOR)
+            h = max(DIVISOR, int(round(H * s / DIVISOR)) * DIVISOR)
+            pred = model.predict(image, (w, h))
+            comp, score = _largest_component(pred.prob > self.cfg.threshold, pred.prob)
+            if comp is None or score < self.cfg.min_score:
+                continue
+            mass = float(pred.prob[comp].sum()) * (W / pred.prob.shape[1]) * (H / pred.prob.shape[0])
+            ii, jj = np.nonzero(comp)
+            gx, gy = W / pred.prob.shape[1], H / pred.prob.shape[0]
+            box = (jj.min() * gx, ii.min() * gy, (jj.max() + 1) * gx, (ii.max() + 1) * gy)
+            if best is None or mass * score > best[0]:
+                best = (mass * score, box)
+        if best is None:
+            return (0.0, 0.0, float(W), float(H)), 0.0
+        x0, y0, x1, y1 = best[1]
+        side = max(x1 - x0, y1 - y0) * self.cfg.margin
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        X0, Y0 = int(np.floor(cx - side / 2)), int(np.floor(cy - side / 2))
+        S = max(int(np.ceil(side)), 8)
+        crop = np.zeros((S, S, 3), np.uint8)
+        sx0, sy0, sx1, sy1 = max(X0, 0), max(Y0, 0), min(X0 + S, W), min(Y0 + S, H)
+        crop[sy0 - Y0:sy1 - Y0, sx0 - X0:sx1 - X0] = image[sy0:sy1, sx0:sx1]
+        mask, score = self.segment(crop)
+        mask[:sy0 - Y0] = False
+        mask[sy1 - Y0:] = False
+        mask[:, :sx0 - X0] = False
+        mask[:, sx1 - X0:] = False
+        comp, _ = _largest_component(mask, mask.astype(np.float32))
+        if comp is None:
+            return (float(x0), float(y0), float(x1), float(y1)), 0.0
+        ii, jj = np.nonzero(comp)
+        return (float(X0 + jj.min()), float(Y0 + ii.min()), float(X0 + jj.max() + 1), float(Y0 + ii.max() + 1)), score

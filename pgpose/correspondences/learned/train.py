@@ -1,0 +1,150 @@
+"""Train CorrNet for one object from its Gaussians (the ``corrnet`` build stage's work)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from pgpose import config as _config
+from pgpose.correspondences.learned.augment import background_pool, make_batch
+from pgpose.correspondences.learned.bank import RenderBank, render_bank, sample_views
+from pgpose.correspondences.learned.config import CorrNetConfig
+from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
+from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
+from pgpose.correspondences.learned.symmetry import axis_rotations, box_frame, symmetry_axis
+from pgpose.errors import ConfigError
+from pgpose.representations.gaussians import GaussianModel
+
+#: Version of the ``corrnet.pt`` layout.
+WEIGHTS_VERSION = 1
+
+
+def _check(cfg: CorrNetConfig) -> None:
+    if cfg.size % DIVISOR or cfg.size < DIVISOR:
+        raise ConfigError(f"corrnet.size must be a positive multiple of {DIVISOR}, got {cfg.size}")
+    for name in ("bank_views", "iterations", "batch_size", "pool_size", "threads", "sym_steps", "width"):
+        if getattr(cfg, name) < 1:
+            raise ConfigError(f"corrnet.{name} must be at least 1, got {getattr(cfg, name)}")
+
+
+def _mask_iou(logits: torch.Tensor, target: torch.Tensor) -> float:
+    p = logits > 0
+    t = target > 0.5
+    return float(((p & t).sum((1, 2)).float() / (p | t).sum((1, 2)).clamp_min(1).float()).mean())
+
+
+def train_corrnet(
+    gaussians: GaussianModel,
+    box3d: np.ndarray,
+    ref_poses: np.ndarray,
+    symmetric: bool,
+    cfg: CorrNetConfig | None = None,
+    seed: int = 0,
+    progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+    bank: RenderBank | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Synthesise training crops from the Gaussians and train CorrNet.
+
+    Args:
+        gaussians: the object's Gaussians (object frame).
+        box3d: (8, 3) object box corners (coordinate normalisation, symmetry axis).
+        ref_poses: (V, 4, 4) reference ``T_cam_obj`` (viewpoint and distance ranges).
+        symmetric: use the min-over-symmetries loss (see :mod:`.symmetry` for the axis rule).
+        cfg: training configuration.
+        seed: seed of every random choice (same seed and ``cfg.threads`` -> same weights).
+        progress: ``(step, total, logs)`` callback; steps count bank renders then iterations.
+        bank: a pre-rendered bank to reuse (else rendered here).
+
+    Returns:
+        ``(weights, stats)``: the ``corrnet.pt`` content (state dict, config, normalisation,
+        symmetry) and JSON-friendly training statistics.
+    """
+    cfg = cfg or CorrNetConfig()
+    _check(cfg)
+    centre, extent = box_frame(box3d)
+    half = extent / 2
+    axis = symmetry_axis(box3d) if symmetric else -1
+    total = (0 if bank is not None else cfg.bank_views) + cfg.iterations
+    t_start = time.perf_counter()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            rng = np.random.default_rng([seed, 20])
+            if bank is None:
+                K, T = sample_views(ref_poses, box3d, cfg.bank_views, cfg.size, rng, cone_deg=cfg.cone_deg,
+                                    roll_deg=cfg.roll_deg, small_fraction=cfg.small_fraction)
+                bank = render_bank(gaussians, box3d, K, T, cfg.size, backend=cfg.backend,
+                                   progress=(lambda k, n: progress(k, total, {"phase": "render"})) if progress else None)
+            t_bank = time.perf_counter() - t_start
+            torch.set_num_threads(cfg.threads)  # the rasterizer's numba/OpenMP pool may have changed it
+            pool = background_pool(cfg.size, cfg.pool_size, rng)
+            vrng = np.random.default_rng([seed, 21])
+            val = make_batch(bank, vrng.integers(len(bank), size=cfg.val_views), pool, vrng,
+                             relight_p=1.0, occlude_p=cfg.occlude_p, strength=cfg.augment)
+            net = CorrNet(cfg.width).to(memory_format=torch.channels_last)
+            opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+            sched = torch.optim.lr_scheduler.LambdaLR(
+                opt, lambda i: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(i, cfg.iterations) / cfg.iterations)))
+            rots = axis_rotations(axis, cfg.sym_steps) if symmetric else None
+            scale = torch.tensor(half, dtype=torch.float32)
+            net.train()
+            t_loop = time.perf_counter()
+            logs: dict[str, float] = {}
+            it = 0
+            for it in range(1, cfg.iterations + 1):
+                b = make_batch(bank, rng.integers(len(bank), size=cfg.batch_size), pool, rng,
+                               relight_p=cfg.relight_p, occlude_p=cfg.occlude_p, strength=cfg.augment)
+                mask, coords, valid = downsample_targets(b["mask"], b["coords"], STRIDE)
+                out = net(b["image"].contiguous(memory_format=torch.channels_last))
+                lm = mask_loss(out["mask"], mask)
+                lc, l1 = coord_loss(out["coords"], out["log_scale"], coords, valid, rots, scale)
+                loss = lm + lc
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                sched.step()
+                logs = {"loss": float(loss.detach()), "mask": float(lm.detach()), "coord_l1": float(l1)}
+                if progress is not None:
+                    progress(total - cfg.iterations + it, total, logs)
+                if cfg.max_seconds > 0 and time.perf_counter() - t_loop > cfg.max_seconds:
+                    break
+            loop_s = time.perf_counter() - t_loop
+            net.eval()
+            with torch.no_grad():
+                vm, vc, vv = downsample_targets(val["mask"], val["coords"], STRIDE)
+                vo = net(val["image"].contiguous(memory_format=torch.channels_last))
+                _, vl1 = coord_loss(vo["coords"], vo["log_scale"], vc, vv, rots, scale)
+                viou = _mask_iou(vo["mask"], vm)
+    finally:
+        torch.set_num_threads(threads)
+    net = net.to(memory_format=torch.contiguous_format)
+    weights = {
+        "version": WEIGHTS_VERSION,
+        "state_dict": {k: v.clone().contiguous() for k, v in net.state_dict().items()},
+        "config": _config.to_dict(cfg),
+        "centre": [float(x) for x in centre],
+        "half_extent": [float(x) for x in half],
+        "symmetric": bool(symmetric),
+        "axis": int(axis),
+    }
+    stats = {
+        "iterations": it,
+        "iterations_planned": cfg.iterations,
+        "seconds": time.perf_counter() - t_start,
+        "bank_seconds": t_bank,
+        "loop_seconds": loop_s,
+        "iterations_per_second": it / max(loop_s, 1e-9),
+        "parameters": num_parameters(net),
+        "final": logs,
+        "val_mask_iou": viou,
+        "val_coord_l1": float(vl1),
+        "stopped_early": it < cfg.iterations,
+    }
+    return weights, stats

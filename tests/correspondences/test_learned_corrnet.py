@@ -1,0 +1,282 @@
+"""Tests of the learned correspondence network: data synthesis, network, losses, training,
+the ``learned`` correspondence source and the learned segmenter."""
+
+from __future__ import annotations
+
+import math
+from itertools import product
+
+import numpy as np
+import pytest
+import torch
+
+from pgpose.correspondences.learned import (
+    CorrNet,
+    CorrNetConfig,
+    CorrNetModel,
+    LearnedCorrespondences,
+    LearnedSegmenter,
+    train_corrnet,
+)
+from pgpose.correspondences.learned.augment import background_pool, make_batch, relight
+from pgpose.correspondences.learned.bank import render_bank, sample_views
+from pgpose.correspondences.learned.losses import coord_loss, downsample_targets
+from pgpose.correspondences.learned.symmetry import axis_rotations, symmetric_targets, symmetry_axis
+from pgpose.errors import RecordError, ShapeError
+from pgpose.record import RecordMeta, write_record
+from pgpose.representations.gaussians import GaussianModel, rgb_to_sh0
+
+HALF = np.array([0.05, 0.035, 0.025])
+BOX = np.array([[(-HALF, HALF)[i][0], (-HALF, HALF)[j][1], (-HALF, HALF)[k][2]] for i, j, k in product((0, 1), repeat=3)])
+
+
+def box_gaussians(n_side: int = 24) -> GaussianModel:
+    """Flat Gaussians tiling the six faces of ``BOX``, one colour per face with a gradient."""
+    colours = np.array([[.9, .2, .2], [.2, .8, .3], [.2, .3, .9], [.9, .8, .2], [.8, .3, .8], [.3, .8, .8]])
+    means, scales, cols = [], [], []
+    face = 0
+    for ax in range(3):
+        for sign in (-1, 1):
+            a, b = [i for i in range(3) if i != ax]
+            u, v = (x.ravel() for x in np.meshgrid(np.linspace(-1, 1, n_side), np.linspace(-1, 1, n_side)))
+            p = np.zeros((u.size, 3))
+            p[:, a], p[:, b], p[:, ax] = u * HALF[a] * 0.97, v * HALF[b] * 0.97, sign * HALF[ax]
+            s = np.full((u.size, 3), 1e-4)
+            s[:, a], s[:, b] = 2.4 * HALF[a] / n_side, 2.4 * HALF[b] / n_side
+            means.append(p)
+            scales.append(s)
+            cols.append(np.clip(colours[face] * (0.7 + 0.3 * u[:, None]), 0, 1))
+            face += 1
+    n = sum(len(m) for m in means)
+    sh = torch.zeros(n, 1, 3)
+    sh[:, 0] = rgb_to_sh0(torch.tensor(np.concatenate(cols), dtype=torch.float32))
+    quats = torch.zeros(n, 4)
+    quats[:, 0] = 1
+    return GaussianModel(torch.tensor(np.concatenate(means), dtype=torch.float32), quats,
+                         torch.tensor(np.log(np.concatenate(scales)), dtype=torch.float32), torch.full((n,), 4.0), sh)
+
+
+def ref_poses(n: int = 24) -> np.ndarray:
+    """Cameras on a spiral over the upper hemisphere at 0.5 m, looking at the origin."""
+    from pgpose.data.synth.cameras import look_at
+
+    out = []
+    for a, e in zip(np.linspace(0, 4 * math.pi, n), np.linspace(0.3, 1.2, n), strict=True):
+        out.append(look_at(0.5 * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)]), np.zeros(3)))
+    return np.stack(out)
+
+
+TINY = CorrNetConfig(size=32, width=4, bank_views=6, pool_size=6, iterations=2, batch_size=3, val_views=3,
+                     sym_steps=4, threads=1, max_seconds=0)
+
+
+@pytest.fixture(scope="module")
+def gaussians() -> GaussianModel:
+    return box_gaussians()
+
+
+@pytest.fixture(scope="module")
+def bank(gaussians):
+    K, T = sample_views(ref_poses(), BOX, 6, 64, np.random.default_rng(0), small_fraction=0.0)
+    return render_bank(gaussians, BOX, K, T, 64)
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(gaussians):
+    return train_corrnet(gaussians, BOX, ref_poses(), False, TINY, seed=0)
+
+
+def _record(tmp_path, gaussians, extras=None):
+    meta = RecordMeta(object_name="box", variant={}, seed=0, source="test", intrinsics=np.eye(3), box3d=BOX,
+                      diameter=float(np.linalg.norm(2 * HALF)))
+    return write_record(tmp_path / "rec", meta, gaussians, extras=extras)
+
+
+# -- data synthesis ---------------------------------------------------------------------------
+
+def test_bank_targets_consistent(bank):
+    obj = bank.alpha > 230
+    assert bank.rgb.shape == (6, 64, 64, 3) and bank.coords.shape == (6, 64, 64, 3)
+    c = bank.coords.astype(np.float64)[obj]
+    # inside the normalised box; splats overhanging the box edges by ~1 sigma may leave it slightly
+    assert np.median(np.abs(c).max(1)) < 1.01 and np.quantile(np.abs(c).max(1), 0.95) < 1.2
+    assert np.all(bank.coords[bank.alpha == 0] == 0)
+    # every coordinate target projects onto its own pixel centre (continuous convention)
+    for k in range(len(bank)):
+        ii, jj = np.nonzero(bank.alpha[k] > 230)
+        X = bank.coords[k][ii, jj].astype(np.float64) * HALF
+        pc = X @ bank.T[k][:3, :3].T + bank.T[k][:3, 3]
+        uv = pc @ bank.K[k].T.astype(np.float64)
+        uv = uv[:, :2] / uv[:, 2:]
+        err = np.abs(uv - np.stack([jj + 0.5, ii + 0.5], 1))
+        assert np.median(err) < 0.05 and err.max() < 0.1
+
+
+def test_views_fill_the_crop(gaussians):
+    K, T = sample_views(ref_poses(), BOX, 20, 64, np.random.default_rng(1), small_fraction=0.0)
+    b = render_bank(gaussians, BOX, K, T, 64)
+    fill = np.array([max(np.ptp(np.nonzero(a > 128)[0]), np.ptp(np.nonzero(a > 128)[1])) / 64 for a in b.alpha])
+    assert 0.4 < np.median(fill) < 0.95
+
+
+def test_batch_occluders_remove_targets(bank):
+    pool = background_pool(64, 8, np.random.default_rng(0))
+    b = make_batch(bank, np.arange(6), pool, np.random.default_rng(3), occlude_p=1.0)
+    assert b["image"].shape == (6, 3, 64, 64) and b["mask"].shape == (6, 64, 64)
+    assert 0 <= float(b["image"].min()) and float(b["image"].max()) <= 1
+    occ = b["occluder"]
+    assert occ.any()
+    assert not (b["mask"].bool() & occ).any()
+    assert torch.all(b["coords"][(b["mask"] == 0)[:, None].expand(-1, 3, -1, -1)] == 0)
+    alpha = torch.from_numpy(bank.alpha[np.arange(6)]) > 127
+    assert torch.equal(b["mask"].bool() | occ & alpha, alpha)
+
+
+def test_relighting_changes_appearance_not_targets(bank):
+    pool = background_pool(64, 8, np.random.default_rng(0))
+    a = make_batch(bank, np.arange(6), pool, np.random.default_rng(5), relight_p=0.0, occlude_p=0.0, strength=0.0)
+    b = make_batch(bank, np.arange(6), pool, np.random.default_rng(5), relight_p=1.0, occlude_p=0.0, strength=0.0)
+    assert torch.equal(a["mask"], b["mask"]) and torch.equal(a["coords"], b["coords"])
+    obj = a["mask"].bool()[:, None].expand(-1, 3, -1, -1)
+    assert (a["image"][obj] - b["image"][obj]).abs().mean() > 0.02
+    rgb = torch.from_numpy(bank.rgb[:2]).permute(0, 3, 1, 2).float() / 255
+    out = relight(rgb, torch.zeros(2, 3, 64, 64), np.random.default_rng(0))
+    assert torch.allclose(out, rgb)  # no normal -> untouched (background)
+
+
+# -- network, losses, symmetry ----------------------------------------------------------------
+
+def test_network_shapes():
+    net = CorrNet(8).eval()
+    out = net(torch.rand(2, 3, 64, 96))
+    assert out["mask"].shape == (2, 32, 48) and out["coords"].shape == (2, 3, 32, 48) and out["log_scale"].shape == (2, 32, 48)
+    with pytest.raises(ShapeError):
+        net(torch.rand(1, 3, 60, 64))
+
+
+def test_symmetry_axis_rule():
+    assert symmetry_axis(BOX) == 2  # no equal pair -> z
+    lo, hi = np.array([-0.1, -0.03, -0.03]), np.array([0.1, 0.03, 0.03])
+    tube = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i, j, k in product((0, 1), repeat=3)])
+    assert symmetry_axis(tube) == 0
+    can = tube[:, [1, 2, 0]]
+    assert symmetry_axis(can) == 2
+
+
+def test_symmetric_loss_invariant_to_axis_rotation():
+    g = torch.Generator().manual_seed(0)
+    target = torch.rand(2, 3, 8, 8, generator=g) * 2 - 1
+    valid = torch.ones(2, 8, 8)
+    scale = torch.tensor(HALF, dtype=torch.float32)
+    rots = axis_rotations(2, 12)
+    rotated = symmetric_targets(target, rots, scale)[5]  # 150 degrees about z
+    ls = torch.zeros(2, 8, 8)
+    base, _ = coord_loss(target, ls, target, valid, rots, scale)
+    sym, _ = coord_loss(rotated, ls, target, valid, rots, scale)
+    plain, _ = coord_loss(rotated, ls, target, valid)
+    assert float(sym) == pytest.approx(float(base), abs=1e-5)
+    assert float(plain) > float(base) + 0.1
+
+
+def test_downsample_targets():
+    mask = torch.zeros(1, 4, 4)
+    mask[0, :2, :2] = 1
+    mask[0, 2, 2] = 1
+    coords = torch.ones(1, 3, 4, 4) * mask[:, None]
+    m, c, v = downsample_targets(mask, coords, 2)
+    assert m.tolist() == [[[1.0, 0.0], [0.0, 0.0]]] and v.tolist() == [[[1.0, 0.0], [0.0, 0.0]]]
+    assert torch.allclose(c[0, :, 0, 0], torch.ones(3))
+
+
+# -- training, record I/O, the source and the segmenter ---------------------------------------
+
+def test_training_is_deterministic(gaussians, tiny_weights):
+    again, _ = train_corrnet(gaussians, BOX, ref_poses(), False, TINY, seed=0)
+    other, _ = train_corrnet(gaussians, BOX, ref_poses(), False, TINY, seed=1)
+    w0 = tiny_weights[0]["state_dict"]
+    assert all(torch.equal(w0[k], again["state_dict"][k]) for k in w0)
+    assert not all(torch.equal(w0[k], other["state_dict"][k]) for k in w0)
+    stats = tiny_weights[1]
+    assert stats["iterations"] == 2 and 0 <= stats["val_mask_iou"] <= 1
+
+
+def test_attach_without_weights(tmp_path, gaussians):
+    rec = _record(tmp_path, gaussians)
+    with pytest.raises(RecordError, match="record built without the correspondence network"):
+        LearnedCorrespondences().attach(rec)
+    with pytest.raises(RecordError, match="rebuild"):
+        LearnedSegmenter().attach(rec)
+
+
+def test_correspond_in_input_pixels(tmp_path, gaussians, tiny_weights):
+    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
+    src = LearnedCorrespondences()
+    src.attach(rec)
+    # an always-object network: constant mask logit, so every (eroded) pixel gives a point
+    with torch.no_grad():
+        src.model.net.head.weight.zero_()
+        src.model.net.head.bias.copy_(torch.tensor([5.0, 0.1, 0.2, 0.3, 0.0]))
+    image = np.random.default_rng(0).integers(0, 255, (60, 100, 3), dtype=np.uint8)
+    c = src.correspond(image, np.eye(3))
+    assert len(c) > 0 and c.pts2d.shape == (len(c), 2) and c.pts3d.shape == (len(c), 3)
+    # output pixel centres of a 16x16 grid stretched over 100x60 input pixels
+    gx, gy = (c.pts2d[:, 0] / (100 / 16) - 0.5), (c.pts2d[:, 1] / (60 / 16) - 0.5)
+    assert np.allclose(gx, gx.round()) and np.allclose(gy, gy.round())
+    assert c.pts2d[:, 0].min() > 0 and c.pts2d[:, 0].max() < 100 and c.pts2d[:, 1].max() < 60
+    assert np.allclose(c.pts3d, src.model.centre + np.array([0.1, 0.2, 0.3]) * src.model.half, atol=1e-5)
+    mask = np.zeros((60, 100), bool)
+    mask[:, :50] = True
+    cm = src.correspond(image, np.eye(3), mask)
+    assert 0 < len(cm) < len(c) and cm.pts2d[:, 0].max() < 50
+    with pytest.raises(ShapeError):
+        src.correspond(image, np.eye(3), mask[:10])
+    seg = LearnedSegmenter()
+    seg.model = src.model
+    m, score = seg.segment(image)
+    assert m.shape == (60, 100) and m.all() and 0.99 < score <= 1
+    box, score = seg.localize(np.zeros((120, 160, 3), np.uint8))
+    assert box == (0.0, 0.0, 160.0, 120.0) and score > 0.99
+
+
+def test_registered():
+    from pgpose import registry
+    from pgpose.build import stages
+
+    assert registry.has("correspondence", "learned")
+    assert "corrnet" in stages()
+
+
+@pytest.mark.slow
+def test_end_to_end_pnp_on_render(gaussians):
+    """A short training on the coloured box gives a PnP pose near the truth on a new render.
+
+    The budget is far below a real build's, so the bar is "near" (rotation < 20 deg, translation
+    < 3 cm), which still catches any pixel-convention, normalisation or frame error (those give
+    gross poses)."""
+    import cv2
+
+    from pgpose.eval.metrics import pose_errors
+    from pgpose.render import rasterize
+
+    cfg = CorrNetConfig(size=64, width=12, bank_views=150, pool_size=32, iterations=400, batch_size=8, roll_deg=20,
+                        small_fraction=0.0, occlude_p=0.0, relight_p=0.5, threads=1, max_seconds=0)
+    weights, stats = train_corrnet(gaussians, BOX, ref_poses(), False, cfg, seed=0)
+    model = CorrNetModel(weights)
+    src = LearnedCorrespondences()
+    src.model = model
+    K, T = sample_views(ref_poses(), BOX, 4, 96, np.random.default_rng(99), small_fraction=0.0, roll_deg=10)
+    good = 0
+    for k in range(4):
+        g = gaussians
+        out = rasterize(g.means, g.unit_quats, g.scales, g.opacities, g.sh, torch.tensor(K[k], dtype=torch.float32),
+                        torch.tensor(T[k], dtype=torch.float32), 96, 96, background=torch.tensor([0.5, 0.5, 0.5]))
+        img = (out["rgb"].clamp(0, 1).numpy() * 255).astype(np.uint8)
+        c = src.correspond(img, K[k])
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(c.pts3d, c.pts2d, K[k], None, reprojectionError=4.0)
+        if not ok:
+            continue
+        Te = np.eye(4)
+        Te[:3, :3], Te[:3, 3] = cv2.Rodrigues(rvec)[0], tvec[:, 0]
+        e = pose_errors(Te, T[k], BOX, K[k], float(np.linalg.norm(2 * HALF)), False)
+        good += e["re_deg"] < 20 and e["te_cm"] < 3
+    assert good >= 3, stats
