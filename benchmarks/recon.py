@@ -25,6 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import markdown_table, peak_rss_mb, run_json_subprocess, write_results  # noqa: E402
 
 CONFIGS = {"vanilla": "no-planar", "pgs": "full", "pgs-no-coplanarity": "no-coplanarity"}
+#: The online-stage build stages are not measured here: keep them minimal.
+SKIP_STAGES = ["templates.count=4", "templates.size=32", "corrnet.size=32", "corrnet.width=4", "corrnet.bank_views=4",
+               "corrnet.pool_size=4", "corrnet.iterations=1", "corrnet.batch_size=2", "corrnet.val_views=2"]
 HOLDOUT_EVERY = 8
 
 
@@ -66,8 +69,8 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
     sub = dataclasses.replace(obj, sequences=[dataclasses.replace(ref, frames=train), *obj.tests])
     with tempfile.TemporaryDirectory() as store:
         t0 = time.perf_counter()
-        rec = build_object(sub, variant, store=RecordStore(store), seed=seed, profile=profile)
-        build_s = time.perf_counter() - t0
+        rec = build_object(sub, variant, store=RecordStore(store), seed=seed, profile=profile, overrides=SKIP_STAGES)
+        build_s = time.perf_counter() - t0 - sum(rec.meta.timings.get(k, 0.0) for k in ("templates", "corrnet"))
         g = rec.gaussians
         pts = rec.points.points
     mesh = trimesh.load(obj.model_path, force="mesh")

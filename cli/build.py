@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
-
 from pgpose.cli._common import err_console, find_object, open_store, stage_progress
+from rich.table import Table
 
 
 def build(

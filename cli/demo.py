@@ -6,9 +6,8 @@ import time
 from pathlib import Path
 
 import typer
-from rich.console import Console
-
 from pgpose.cli._common import err_console, stage_progress
+from rich.console import Console
 
 #: The built-in demo: two low-texture objects, one planar and asymmetric, one symmetric.
 DEMO_SHAPES = ["box", "bottle"]
@@ -28,6 +27,7 @@ def demo(
     """
     from pgpose.cli.evaluate import print_summary
     from pgpose.cli.render import render
+
     from pgpose.data.synth import generate
     from pgpose.data.validate import check_dataset
     from pgpose.eval.runner import EvalSettings

@@ -5,10 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from pgpose.cli._common import err_console, open_store, stage_progress
 from rich.console import Console
 from rich.table import Table
-
-from pgpose.cli._common import err_console, open_store, stage_progress
 
 
 def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_masks: str, max_frames: int):

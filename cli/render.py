@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import typer
-
 from pgpose.cli._common import err_console, open_store
 
 

@@ -17,7 +17,7 @@ import torch
 
 from pgpose.config import cfg_field
 from pgpose.render import rasterize
-from pgpose.representations.densify import PARAM_NAMES, DensifyConfig, Densifier
+from pgpose.representations.densify import PARAM_NAMES, Densifier, DensifyConfig
 from pgpose.representations.gaussians import GaussianModel
 from pgpose.representations.losses import photometric_loss
 from pgpose.representations.views import TrainView

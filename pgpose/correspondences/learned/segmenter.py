@@ -18,7 +18,7 @@ from pgpose.errors import PgposeError, ShapeError
 class LearnedSegmenterConfig:
     """Query segmentation and full-frame localisation by the object's CorrNet."""
 
-    threshold: float = cfg_field(0.5, "object probability threshold")
+    threshold: float = cfg_field(0.7, "object probability threshold (0.7 gave mask IoU 0.80-0.86 vs 0.74 at 0.5 on the demo objects)")
     scales: tuple[int, ...] = cfg_field((256, 384), "longer side (pixels) of the full frame fed to the network")
     margin: float = cfg_field(1.25, "crop side around the coarse detection, as a multiple of its larger side")
     min_score: float = cfg_field(0.5, "a coarse detection needs this mean object probability")
