@@ -56,9 +56,9 @@ PROFILES: dict[str, list[str]] = {
         "representation.densify.max_gaussians=15000",
         "points.render_size=128",
         "templates.count=64",
-        "corrnet.bank_views=200",
-        "corrnet.iterations=250",
-        "corrnet.max_seconds=90",
+        "corrnet.bank_views=300",
+        "corrnet.iterations=500",
+        "corrnet.max_seconds=150",
     ],
     "default": [],
 }
