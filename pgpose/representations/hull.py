@@ -8,6 +8,7 @@ import numpy as np
 from scipy import ndimage
 
 from pgpose.errors import DataError
+from pgpose.representations.pointcloud import project
 from pgpose.representations.views import TrainView
 
 
@@ -37,11 +38,7 @@ def carve_hull(box3d: np.ndarray, views: Seq[TrainView], resolution: int = 64, v
     inside = np.zeros(len(grid), np.int32)
     seen = np.zeros(len(grid), np.int32)
     for v in views:
-        T = v.T_cam_obj.numpy().astype(np.float64)
-        K = v.K.numpy().astype(np.float64)
-        pc = grid @ T[:3, :3].T + T[:3, 3]
-        z = pc[:, 2]
-        uv = pc[:, :2] / np.maximum(z[:, None], 1e-9) * K[[0, 1], [0, 1]] + K[:2, 2]
+        uv, z = project(grid, v.K.numpy(), v.T_cam_obj.numpy())
         col = np.floor(uv[:, 0]).astype(int)
         row = np.floor(uv[:, 1]).astype(int)
         ok = (z > 0) & (col >= 0) & (row >= 0) & (col < v.width) & (row < v.height)
@@ -82,10 +79,7 @@ def hull_surface_points(
     colors = np.zeros((n_points, 3))
     counts = np.zeros(n_points)
     for v in views:
-        T = v.T_cam_obj.numpy().astype(np.float64)
-        K = v.K.numpy().astype(np.float64)
-        pc = pts @ T[:3, :3].T + T[:3, 3]
-        uv = pc[:, :2] / np.maximum(pc[:, 2:3], 1e-9) * K[[0, 1], [0, 1]] + K[:2, 2]
+        uv, _ = project(pts, v.K.numpy(), v.T_cam_obj.numpy())
         col = np.clip(np.floor(uv[:, 0]).astype(int), 0, v.width - 1)
         row = np.clip(np.floor(uv[:, 1]).astype(int), 0, v.height - 1)
         m = v.mask.numpy()[row, col] > 0.5

@@ -14,6 +14,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from pgpose.geometry import backproject_depth
+
 
 def photometric_loss(rgb: torch.Tensor, alpha: torch.Tensor, image: torch.Tensor, mask: torch.Tensor, background: torch.Tensor, mask_weight: float = 1.0) -> torch.Tensor:
     """``L_photo`` over the foreground plus a silhouette term.
@@ -39,22 +41,6 @@ def photometric_loss(rgb: torch.Tensor, alpha: torch.Tensor, image: torch.Tensor
     l_fg = (per_px * mask).sum() / fg
     l_bg = (per_px * (1.0 - mask)).sum() / (1.0 - mask).sum().clamp_min(1.0)
     return l_fg + l_bg + mask_weight * ((alpha - mask) ** 2).mean()
-
-
-def backproject_depth(depth: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    """Camera-frame points of a depth map (paper Eq. 2), pixel centres at ``(j+0.5, i+0.5)``.
-
-    Shape:
-        - depth: (H, W)
-        - K: (3, 3)
-        - output: (H, W, 3)
-    """
-    h, w = depth.shape
-    v, u = torch.meshgrid(torch.arange(h, dtype=depth.dtype, device=depth.device) + 0.5,
-                          torch.arange(w, dtype=depth.dtype, device=depth.device) + 0.5, indexing="ij")
-    x = (u - K[0, 2]) / K[0, 0]
-    y = (v - K[1, 2]) / K[1, 1]
-    return torch.stack([x * depth, y * depth, depth], -1)
 
 
 def depth_normals(depth: torch.Tensor, K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
