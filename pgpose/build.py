@@ -57,8 +57,8 @@ PROFILES: dict[str, list[str]] = {
         "points.render_size=128",
         "templates.count=64",
         "corrnet.bank_views=300",
-        "corrnet.iterations=500",
-        "corrnet.max_seconds=150",
+        "corrnet.iterations=800",
+        "corrnet.max_seconds=240",
     ],
     "default": [],
 }

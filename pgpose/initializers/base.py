@@ -30,6 +30,8 @@ class InitResult:
         seconds: wall time of the call.
         status: ``"ok"`` or the reason no pose was found.
         info: extra numbers (correspondence counts, template index, in-plane angle, ...).
+        matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the PnP inliers, for refiners
+            that keep the pose consistent with them; None for retrieval.
     """
 
     T_cam_obj: np.ndarray | None
@@ -41,6 +43,7 @@ class InitResult:
     seconds: float = 0.0
     status: str = "ok"
     info: dict[str, Any] = field(default_factory=dict)
+    matches: tuple[np.ndarray, np.ndarray] | None = None
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly dict (the pose excluded; NaN becomes None)."""

@@ -89,8 +89,10 @@ class PnPInitializer:
                             solver=self.cfg.solver, seed=self.cfg.seed)
             n_in = int(sol.inliers.sum())
             if sol.T_cam_obj is not None and n_in >= self.cfg.min_inliers:
+                matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
                 return InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
-                                  score=n_in / max(len(corr), 1), seconds=time.perf_counter() - t0, info=info)
+                                  score=n_in / max(len(corr), 1), seconds=time.perf_counter() - t0, info=info,
+                                  matches=matches)
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
                       f"({len(corr)} {self.cfg.features} correspondences)")
             info["inliers"] = n_in

@@ -24,6 +24,7 @@ from pgpose.features.base import check_image
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
+from pgpose.refiners.base import accepts_matches
 from pgpose.types import check_K
 from pgpose.variants import ResolvedVariant, resolve
 
@@ -55,6 +56,7 @@ class PosePipeline:
         self.initializer.attach(record)
         self.refiner = self.variant.build("refiner")
         self.refiner.attach(record)
+        self._refiner_takes_matches = accepts_matches(self.refiner)
 
     def crop_for(self, K: np.ndarray, bbox: tuple[float, float, float, float]) -> Crop:
         """The working crop around ``bbox`` (image K ``(3, 3)``)."""
@@ -128,7 +130,8 @@ class PosePipeline:
             return done(init.status, T_cam_obj=None, T_init=None, initializer=init_info, bbox=crop.bbox)
 
         t = time.perf_counter()
-        ref = self.refiner.refine(crop_img, crop.K, crop_mask, init.T_cam_obj)
+        extra = {"matches": init.matches} if self._refiner_takes_matches and init.matches is not None else {}
+        ref = self.refiner.refine(crop_img, crop.K, crop_mask, init.T_cam_obj, **extra)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")

@@ -1,11 +1,14 @@
 """The common result of pose refiners (registry kind ``refiner``).
 
 Life cycle: ``ref = registry.build("refiner", name, cfg)``, ``ref.attach(record)`` once per
-object, then ``ref.refine(crop, K, mask, T_init)`` per query crop.
+object, then ``ref.refine(crop, K, mask, T_init)`` per query crop. Refiners that accept a ``matches``
+keyword (``((M, 2) pixels, (M, 3) object points)``) also get the initialiser's PnP inliers
+(see :func:`accepts_matches`).
 """
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,3 +46,12 @@ class RefineResult:
 
         return {"name": self.name, "final_loss": num(self.loss), "initial_loss": num(self.initial_loss),
                 "iterations": int(self.iterations), "seconds": round(float(self.seconds), 4), "status": self.status}
+
+
+def accepts_matches(refiner: Any) -> bool:
+    """Whether ``refiner.refine`` takes the ``matches`` keyword (plugins written without it work)."""
+    try:
+        params = inspect.signature(refiner.refine).parameters
+    except (TypeError, ValueError):
+        return False
+    return "matches" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())

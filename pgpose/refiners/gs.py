@@ -10,6 +10,10 @@ The loss (weights in :class:`GSRefinerConfig`) sums
 * a silhouette term (squared difference of the rendered alpha and the query mask),
 * a geometric term (chamfer distance of the rendered silhouette edges to the query mask's edges,
   from a distance transform: it pulls from afar where the silhouettes do not overlap),
+* a keypoint term, when the initialiser hands over its PnP inliers (``matches``): their robust
+  reprojection error, which keeps the rotation where the lighting-invariant correspondences put
+  it while the silhouette settles depth and position, and makes the refinement robust to mask
+  errors (a learned query mask that bleeds into the background),
 * a photometric term invariant to a per-channel gain/bias (``1 - R^2`` of the best affine map
   from render to query inside the mask), so the query's lighting need not match the
   reference's: the silhouette terms carry the pose when appearance differs.
@@ -29,7 +33,7 @@ import numpy as np
 import torch
 
 from pgpose.config import cfg_field
-from pgpose.errors import ConfigError, PgposeError
+from pgpose.errors import ConfigError, PgposeError, ShapeError
 from pgpose.geometry import perturb_pose
 from pgpose.initializers.base import check_query
 from pgpose.refiners.base import RefineResult
@@ -38,6 +42,7 @@ from pgpose.refiners.losses import (
     blur,
     edge_distance_map,
     edge_loss,
+    reprojection_loss,
     silhouette_loss,
 )
 from pgpose.registry import register
@@ -55,6 +60,10 @@ class GSRefinerConfig:
     lr_translation: float = cfg_field(0.01, "Adam learning rate of the translation increment (object diameters)")
     silhouette_weight: float = cfg_field(1.0, "weight of the silhouette (dice) term")
     edge_weight: float = cfg_field(5.0, "weight of the geometric term (edge chamfer, fraction of the crop side)")
+    keypoint_weight: float = cfg_field(0.0, "weight of the keypoint term (robust reprojection error of the PnP inliers, "
+                                            "fraction of the crop side); 0: matches ignored (20 was neutral on the benchmark)")
+    keypoint_delta: float = cfg_field(0.015, "pseudo-Huber scale of the keypoint residuals (fraction of the crop side)")
+    max_matches: int = cfg_field(300, "at most this many matches enter the keypoint term (evenly subsampled)")
     photometric_weight: float = cfg_field(0.1, "weight of the gain/bias-invariant photometric term")
     photometric_blur: float = cfg_field(1.0, "Gaussian blur (px) of render and query before the photometric term")
     patience: int = cfg_field(8, "stop a stage after this many steps without improvement")
@@ -68,6 +77,8 @@ class GSRefinerConfig:
         """Raise :class:`ConfigError` for inconsistent values."""
         if len(self.sizes) != len(self.iterations) or not self.sizes:
             raise ConfigError(f"refiner 'gs': sizes {self.sizes} and iterations {self.iterations} need the same, non-zero length")
+        if self.keypoint_weight < 0:
+            raise ConfigError(f"refiner 'gs': keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if min(self.sizes) < 8:
             raise ConfigError(f"refiner 'gs': render sizes must be >= 8 px, got {self.sizes}")
 
@@ -113,25 +124,48 @@ class GSRefiner:
                          backend=self.cfg.backend)
 
     def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
-              dist: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+              dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
+              ) -> tuple[torch.Tensor, dict[str, float]]:
         out = self._render(T.float(), K, size)
         l_sil = silhouette_loss(out["alpha"], mask)
         l_edge = edge_loss(out["alpha"], dist)
         l_photo = affine_photometric_loss(blur(out["rgb"], self.cfg.photometric_blur), target, mask)
         loss = self.cfg.silhouette_weight * l_sil + self.cfg.edge_weight * l_edge + self.cfg.photometric_weight * l_photo
-        return loss, {"silhouette": float(l_sil.detach()), "edge": float(l_edge.detach()), "photometric": float(l_photo.detach())}
+        terms = {"silhouette": float(l_sil.detach()), "edge": float(l_edge.detach()), "photometric": float(l_photo.detach())}
+        if kp is not None:
+            l_kp = reprojection_loss(T, kp[0], kp[1], kp[2], kp[3], self.cfg.keypoint_delta)
+            loss = loss + self.cfg.keypoint_weight * l_kp
+            terms["keypoint"] = float(l_kp.detach())
+        return loss, terms
 
-    def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray) -> RefineResult:
+    def _keypoints(self, matches: tuple[np.ndarray, np.ndarray] | None, K: np.ndarray, side: float,
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None:
+        """Float64 tensors ``(K, pts2d, pts3d, side)`` of the keypoint term, or None without matches."""
+        if matches is None or self.cfg.keypoint_weight <= 0:
+            return None
+        p2, p3 = (np.asarray(m, np.float64) for m in matches)
+        if p2.ndim != 2 or p2.shape[1] != 2 or p3.shape != (len(p2), 3):
+            raise ShapeError(f"refiner 'gs': matches must be ((M, 2), (M, 3)) arrays, got {p2.shape} and {p3.shape}")
+        if len(p2) < 4:
+            return None
+        if len(p2) > self.cfg.max_matches:
+            keep = np.linspace(0, len(p2) - 1, self.cfg.max_matches).round().astype(int)
+            p2, p3 = p2[keep], p3[keep]
+        return torch.from_numpy(K.copy()), torch.from_numpy(p2), torch.from_numpy(p3), float(side)
+
+    def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
+               matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
         """Refine ``T_init`` against a query crop (see :meth:`_refine`; runs with ``cfg.threads``)."""
         before = torch.get_num_threads()
         if self.cfg.threads > 0:
             torch.set_num_threads(self.cfg.threads)
         try:
-            return self._refine(image, K, mask, T_init)
+            return self._refine(image, K, mask, T_init, matches)
         finally:
             torch.set_num_threads(before)
 
-    def _refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray) -> RefineResult:
+    def _refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
+                matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
         """Refine ``T_init`` against a query crop.
 
         Args:
@@ -139,6 +173,8 @@ class GSRefiner:
             K: (3, 3) intrinsics of the crop.
             mask: (H, W) bool object mask of the crop; without one the pose is returned as is.
             T_init: (4, 4) initial object-to-camera pose.
+            matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the initialiser's PnP
+                inliers (the keypoint term), or None.
 
         Returns:
             The best pose found, its loss at the finest stage and the number of steps.
@@ -152,6 +188,7 @@ class GSRefiner:
             return RefineResult(T0.copy(), self.name, status="skipped: no query mask", seconds=time.perf_counter() - t0)
         dev = torch.device(self.cfg.device)
         h, w = image.shape[:2]
+        kp = self._keypoints(matches, K, float(max(h, w)))
         c_cam = T0[:3, :3] @ self._center.numpy() + T0[:3, 3]
         C = torch.eye(4, dtype=torch.float64)
         C[:3, 3] = torch.from_numpy(c_cam)
@@ -184,7 +221,7 @@ class GSRefiner:
                 with torch.no_grad():
                     omega.zero_()
                     tau.zero_()
-                    first_loss = float(self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t)[0])
+                    first_loss = float(self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t, kp)[0])
             with torch.no_grad():
                 omega.copy_(best_xi[0])
                 tau.copy_(best_xi[1])
@@ -193,7 +230,7 @@ class GSRefiner:
             best, since = float("inf"), 0
             steps = 0
             for it in range(iters + 1):
-                loss, terms_now = self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t)
+                loss, terms_now = self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t, kp)
                 val = float(loss.detach())
                 if val < best * (1.0 - self.cfg.min_delta):
                     best, since = val, 0

@@ -91,3 +91,22 @@ def affine_photometric_loss(rgb: torch.Tensor, target: torch.Tensor, weight: tor
     cov = (w * dr * dq).sum((0, 1)) / sw
     explained = cov * cov / ((var_r + 1e-4) * (var_q + 1e-4))
     return (1.0 - explained).mean()
+
+
+def reprojection_loss(T: torch.Tensor, K: torch.Tensor, pts2d: torch.Tensor, pts3d: torch.Tensor, side: float,
+                      delta: float) -> torch.Tensor:
+    """Keypoint term: robust reprojection error of 2D-3D matches under pose ``T``.
+
+    Residuals are measured as a fraction of the crop side ``side`` and passed through a
+    pseudo-Huber function ``delta * (sqrt(1 + (r / delta)^2) - 1)`` (quadratic below
+    ``delta``, linear above, so a few wrong matches pull little); the mean is returned.
+
+    Shape:
+        T (4, 4), K (3, 3), pts2d (M, 2), pts3d (M, 3) -> ()
+    """
+    X = pts3d @ T[:3, :3].T + T[:3, 3]
+    z = X[:, 2].clamp_min(1e-6)
+    u = K[0, 0] * X[:, 0] / z + K[0, 2]
+    v = K[1, 1] * X[:, 1] / z + K[1, 2]
+    r2 = ((u - pts2d[:, 0]) ** 2 + (v - pts2d[:, 1]) ** 2) / (side * side)
+    return (delta * (torch.sqrt(1.0 + r2 / (delta * delta)) - 1.0)).mean()

@@ -19,7 +19,8 @@ class NoRefiner:
     def attach(self, record: Any) -> None:
         """Nothing to prepare."""
 
-    def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray) -> RefineResult:
+    def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
+               matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
         """The initial pose.
 
         Args:
@@ -27,6 +28,7 @@ class NoRefiner:
             K: (3, 3) intrinsics (unused).
             mask: (H, W) bool mask or None (unused).
             T_init: (4, 4) initial pose.
+            matches: the initialiser's inlier correspondences (unused).
 
         Returns:
             ``T_init`` (a float64 copy), zero iterations.

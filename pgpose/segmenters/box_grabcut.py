@@ -38,6 +38,7 @@ from pgpose.errors import DataError, ShapeError
 from pgpose.registry import register
 from pgpose.segmenters.base import Segmenter, frame_image
 from pgpose.segmenters.carving import carve_visual_hull, hull_silhouette
+from pgpose.segmenters.grabcut import largest_component
 from pgpose.segmenters.projection import convex_mask, project_points, scaled_about_centroid
 from pgpose.types import Frame, check_K, check_pose
 
@@ -63,14 +64,6 @@ class BoxGrabCutConfig:
         0.9, "fraction of the views seeing a voxel whose GrabCut mask must contain it"
     )
     seed: int = cfg_field(0, "seed of OpenCV's RNG for GrabCut's colour-model initialisation")
-
-
-def _largest_component(mask: np.ndarray) -> np.ndarray:
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    if n <= 2:
-        return mask
-    biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return labels == biggest
 
 
 @register("segmenter", "box-grabcut", config=BoxGrabCutConfig)
@@ -135,7 +128,7 @@ class BoxGrabCutSegmenter(Segmenter):
         )
         out = np.zeros((h, w), dtype=bool)
         out[y0:y1, x0:x1] = (crop == cv2.GC_FGD) | (crop == cv2.GC_PR_FGD)
-        return _largest_component(out) if self.cfg.keep_largest else out
+        return largest_component(out) if self.cfg.keep_largest else out
 
     def segment(
         self, frame: Frame, image: np.ndarray | None = None, *, box3d: np.ndarray | None = None

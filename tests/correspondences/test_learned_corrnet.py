@@ -16,6 +16,7 @@ from pgpose.correspondences.learned import (
     CorrNetModel,
     LearnedCorrespondences,
     LearnedSegmenter,
+    LearnedSegmenterConfig,
     train_corrnet,
 )
 from pgpose.correspondences.learned.augment import background_pool, make_batch, relight
@@ -230,10 +231,14 @@ def test_correspond_in_input_pixels(tmp_path, gaussians, tiny_weights):
     assert 0 < len(cm) < len(c) and cm.pts2d[:, 0].max() < 50
     with pytest.raises(ShapeError):
         src.correspond(image, np.eye(3), mask[:10])
-    seg = LearnedSegmenter()
+    seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False))
     seg.model = src.model
     m, score = seg.segment(image)
     assert m.shape == (60, 100) and m.all() and 0.99 < score <= 1
+    sharp = LearnedSegmenter()  # GrabCut on a uniform 'object everywhere' map keeps the network's mask
+    sharp.model = src.model
+    m2, _ = sharp.segment(image)
+    assert m2.shape == (60, 100) and m2.sum() > 0
     box, score = seg.localize(np.zeros((120, 160, 3), np.uint8))
     assert box == (0.0, 0.0, 160.0, 120.0) and score > 0.99
 

@@ -41,6 +41,8 @@ def test_pnp_with_sift_recovers_a_template_view(toy_record) -> None:
     init.attach(toy_record)
     res = init.initialize(img, K, mask)
     assert res.name == "pnp" and res.fallback is None and res.inliers >= 6
+    p2, p3 = res.matches
+    assert p2.shape == (res.inliers, 2) and p3.shape == (res.inliers, 3)
     assert rot_err_deg(res.T_cam_obj[:3, :3], T[:3, :3]) < 5.0
     assert np.linalg.norm(res.T_cam_obj[:3, 3] - T[:3, 3]) < 0.01
 

@@ -7,14 +7,17 @@ import pytest
 import torch
 
 from pgpose import registry
+from pgpose.errors import ConfigError, ShapeError
 from pgpose.geometry import so3_exp
 from pgpose.pose.toy import render_view
 from pgpose.refiners import GSRefiner, GSRefinerConfig
+from pgpose.refiners.base import accepts_matches
 from pgpose.refiners.losses import (
     affine_photometric_loss,
     blur,
     edge_distance_map,
     edge_loss,
+    reprojection_loss,
     silhouette_loss,
 )
 from pgpose.templates import look_at
@@ -107,3 +110,70 @@ def test_losses() -> None:
     assert torch.autograd.gradcheck(lambda x: blur(x[..., None], 1.0), (a,))
     assert float(blur(torch.ones(9, 9, 1))[4, 4, 0]) == pytest.approx(1.0)
     assert torch.autograd.gradcheck(lambda x: edge_loss(x, mm), (a,))
+
+
+def _matches(record, T: np.ndarray, n: int = 60, noise_px: float = 0.5, seed: int = 0):
+    """Projections of ``n`` Gaussian centres under ``T`` (with pixel noise): PnP-like inliers."""
+    rng = np.random.default_rng(seed)
+    X = record.gaussians.means.detach().double().numpy()
+    X = X[rng.choice(len(X), n, replace=False)]
+    Xc = X @ T[:3, :3].T + T[:3, 3]
+    uv = (Xc[:, :2] / Xc[:, 2:]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return uv + rng.normal(scale=noise_px, size=uv.shape), X
+
+
+def test_keypoint_term_holds_the_pose_against_a_wrong_mask(toy_record, scene) -> None:
+    """A query mask displaced from the object drags the silhouette-only refinement after it;
+    the initialiser's inliers (the keypoint term) keep the pose near the truth."""
+    img, mask, T_gt = scene
+    wrong = np.roll(mask, 8, axis=1)  # the segmenter put the object 8 px to the right
+    T0 = _perturb(T_gt, np.array([1.0, 0.3, 0.0]), 4.0, np.array([0.002, 0.0, 0.0]))
+    ref = registry.build("refiner", "gs", dict(CFG, keypoint_weight=40.0))
+    ref.attach(toy_record)
+    plain = ref.refine(img, K, wrong, T0)
+    with_kp = ref.refine(img, K, wrong, T0, matches=_matches(toy_record, T_gt))
+    assert "keypoint" in with_kp.info["terms"] and "keypoint" not in plain.info["terms"]
+    t_plain = np.linalg.norm(plain.T_cam_obj[:3, 3] - T_gt[:3, 3])
+    t_kp = np.linalg.norm(with_kp.T_cam_obj[:3, 3] - T_gt[:3, 3])
+    assert t_kp < 0.5 * t_plain, (t_kp, t_plain)
+
+
+def test_keypoint_term_checks() -> None:
+    with pytest.raises(ConfigError, match="keypoint_weight"):
+        GSRefiner(GSRefinerConfig(keypoint_weight=-1.0))
+    ref = GSRefiner(GSRefinerConfig(keypoint_weight=1.0))
+    with pytest.raises(ShapeError, match="matches"):
+        ref._keypoints((np.zeros((5, 3)), np.zeros((5, 3))), K, 128.0)
+    assert ref._keypoints((np.zeros((3, 2)), np.zeros((3, 3))), K, 128.0) is None  # too few to count
+
+
+def test_reprojection_loss_zero_at_the_pose_and_gradients() -> None:
+    rng = np.random.default_rng(1)
+    X = torch.tensor(rng.normal(scale=0.05, size=(20, 3)))
+    T = torch.eye(4, dtype=torch.float64)
+    T[:3, 3] = torch.tensor([0.01, -0.02, 0.5])
+    Kt = torch.tensor(K)
+    Xc = X @ T[:3, :3].T + T[:3, 3]
+    uv = torch.stack([Kt[0, 0] * Xc[:, 0] / Xc[:, 2] + Kt[0, 2], Kt[1, 1] * Xc[:, 1] / Xc[:, 2] + Kt[1, 2]], 1)
+    assert float(reprojection_loss(T, Kt, uv, X, 128.0, 0.01)) == pytest.approx(0.0, abs=1e-12)
+    far = uv + 50.0
+    assert float(reprojection_loss(T, Kt, far, X, 128.0, 0.01)) == pytest.approx(50 * np.sqrt(2) / 128, rel=0.05)
+
+    def f(t: torch.Tensor) -> torch.Tensor:
+        Tt = torch.eye(4, dtype=torch.float64).index_put((torch.arange(3), torch.full((3,), 3)), t)
+        return reprojection_loss(Tt, Kt, uv + 1.0, X, 128.0, 0.01)
+
+    assert torch.autograd.gradcheck(f, (T[:3, 3].clone().requires_grad_(True),))
+
+
+def test_accepts_matches() -> None:
+    class Old:
+        def refine(self, image, K, mask, T_init):
+            return T_init
+
+    class Kw:
+        def refine(self, image, K, mask, T_init, **kw):
+            return T_init
+
+    assert not accepts_matches(Old()) and accepts_matches(Kw())
+    assert accepts_matches(GSRefiner()) and accepts_matches(registry.build("refiner", "none"))

@@ -15,14 +15,14 @@ class CorrNetConfig:
     width: int = cfg_field(16, "U-Net channels at the first level (16 -> ~0.39M parameters, 24 -> ~0.87M)")
     bank_views: int = cfg_field(400, "poses pre-rendered from the Gaussians (rgb, alpha, coordinates, normals)")
     pool_size: int = cfg_field(256, "background tiles (bundled photos + procedural textures)")
-    iterations: int = cfg_field(700, "training iterations (Adam steps)")
+    iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores)")
     batch_size: int = cfg_field(16, "crops per iteration")
     lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations)")
     weight_decay: float = cfg_field(1e-4, "Adam weight decay")
-    max_seconds: float = cfg_field(240.0, "wall-clock cap of the training loop (0 = none); hitting it stops early "
+    max_seconds: float = cfg_field(330.0, "wall-clock cap of the training loop (0 = none); hitting it stops early "
                                           "and makes the weights depend on the machine's speed")
-    threads: int = cfg_field(1, "torch threads while training (1 is fastest on a shared 2-core machine; results "
-                                  "are reproducible for a fixed value)")
+    threads: int = cfg_field(2, "torch threads while training (2: 1.85x the steps per second of 1 on an idle 2-core "
+                                  "machine; results are reproducible for a fixed value)")
     cone_deg: float = cfg_field(25.0, "training views lie within this angle of a reference viewing direction")
     roll_deg: float = cfg_field(15.0, "random in-plane rotation range (+-) on top of the reference roll")
     small_fraction: float = cfg_field(0.1, "fraction of zoomed-out views (object 12-45% of the crop) for localisation")
