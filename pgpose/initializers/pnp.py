@@ -4,6 +4,12 @@ The correspondence source is pluggable (``features``: ``learned`` by default, or
 ``sift``/``orb``/``akaze``/``superpoint``). When the source cannot be built or attached (e.g.
 the record has no trained network), or PnP finds fewer than ``min_inliers`` inliers, the pose
 comes from the ``retrieval`` initialiser and :attr:`InitResult.fallback` says why.
+
+With ``select`` (and a query mask), the retrieval pose is computed as well and the two
+hypotheses are verified by rendering: the one whose silhouette overlaps the query mask better
+is returned (``info["selected"]`` records both scores). Learned correspondences of objects
+that look alike from several sides (a wedge, a mug without its handle in view) give confident
+wrong poses that the silhouette exposes.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from pgpose.errors import PgposeError
 from pgpose.initializers.base import InitResult, check_query
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
 from pgpose.initializers.solve import solve_pnp
+from pgpose.initializers.verify import SilhouetteScorer
 
 
 @dataclass
@@ -36,6 +43,9 @@ class PnPConfig:
     fallback: bool = cfg_field(True, "fall back to retrieval when PnP fails")
     retrieval: RetrievalConfig = cfg_field(RetrievalConfig(), "settings of the retrieval fallback")
     seed: int = cfg_field(0, "RANSAC seed")
+    select: bool = cfg_field(True, "also run retrieval and keep the hypothesis whose render overlaps the query mask best")
+    select_size: int = cfg_field(64, "longer side (px) at which the hypotheses' silhouettes are compared")
+    select_margin: float = cfg_field(0.0, "retrieval replaces the PnP pose only when its silhouette IoU is higher by this")
 
 
 @registry.register("initializer", "pnp", config=PnPConfig)
@@ -48,7 +58,8 @@ class PnPInitializer:
         self.cfg = cfg or PnPConfig()
         self.source: Any = None
         self.source_error: str | None = None
-        self.retrieval = RetrievalInitializer(self.cfg.retrieval) if self.cfg.fallback else None
+        self.retrieval = RetrievalInitializer(self.cfg.retrieval) if (self.cfg.fallback or self.cfg.select) else None
+        self.scorer = SilhouetteScorer(self.cfg.select_size) if self.cfg.select else None
 
     def attach(self, record: Any) -> None:
         """Attach the correspondence source (errors are kept and reported by :meth:`initialize`)
@@ -62,6 +73,8 @@ class PnPInitializer:
             self.source_error = f"correspondence source {self.cfg.features!r} unavailable: {e}"
         if self.retrieval is not None:
             self.retrieval.attach(record)
+        if self.scorer is not None:
+            self.scorer.attach(record.gaussians)
 
     def initialize(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> InitResult:
         """Initial pose of a query crop (see the module docstring).
@@ -90,16 +103,33 @@ class PnPInitializer:
             n_in = int(sol.inliers.sum())
             if sol.T_cam_obj is not None and n_in >= self.cfg.min_inliers:
                 matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
-                return InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
-                                  score=n_in / max(len(corr), 1), seconds=time.perf_counter() - t0, info=info,
-                                  matches=matches)
+                res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
+                                 score=n_in / max(len(corr), 1), info=info, matches=matches)
+                res = self._select(res, image, K, mask)
+                res.seconds = time.perf_counter() - t0
+                return res
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
                       f"({len(corr)} {self.cfg.features} correspondences)")
             info["inliers"] = n_in
-        if self.retrieval is None:
+        if self.retrieval is None or not self.cfg.fallback:
             return InitResult(None, self.name, status=f"pnp failed: {reason}", seconds=time.perf_counter() - t0, info=info)
         res = self.retrieval.initialize(image, K, mask)
         res.fallback = reason
         res.info = {**info, **res.info}
         res.seconds = time.perf_counter() - t0
         return res
+
+    def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None) -> InitResult:
+        """The PnP pose, or the retrieval pose when its silhouette fits the query mask better."""
+        if self.scorer is None or self.retrieval is None or mask is None or not mask.any():
+            return pnp
+        ret = self.retrieval.initialize(image, K, mask)
+        if ret.T_cam_obj is None:
+            return pnp
+        iou_p = self.scorer.iou(pnp.T_cam_obj, K, mask)
+        iou_r = self.scorer.iou(ret.T_cam_obj, K, mask)
+        chosen = ret if iou_r > iou_p + self.cfg.select_margin else pnp
+        chosen.info = {**pnp.info, **ret.info, **chosen.info,
+                       "selected": {"pose": chosen.name, "pnp_iou": round(iou_p, 4), "retrieval_iou": round(iou_r, 4),
+                                    "pnp_inliers": pnp.inliers}}
+        return chosen

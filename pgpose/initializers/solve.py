@@ -66,7 +66,7 @@ def solve_pnp(
         ConfigError: unknown solver.
     """
     pts2d = np.asarray(pts2d, dtype=np.float64).reshape(-1, 2)
-    pts3d = np.asarray(pts3d, dtype=np.float64).reshape(-1, 3)
+    pts3d = np.ascontiguousarray(np.asarray(pts3d, dtype=np.float64).reshape(-1, 3))
     if len(pts2d) != len(pts3d):
         raise ShapeError(f"solve_pnp: {len(pts2d)} 2D points but {len(pts3d)} 3D points")
     if solver not in SOLVERS:

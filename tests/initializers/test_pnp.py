@@ -84,3 +84,53 @@ def test_solvers(solver, rng) -> None:
     uv = (pts @ T[:3, :3].T + T[:3, 3]) @ K.T
     sol = solve_pnp(uv[:, :2] / uv[:, 2:], pts, K, solver=solver)
     assert rot_err_deg(sol.T_cam_obj[:3, :3], T[:3, :3]) < 0.1
+
+
+def _wrong_source(record, K, T_wrong, n=80):
+    """A correspondence source whose matches are consistent with the wrong pose ``T_wrong``."""
+    from pgpose.correspondences.base import Correspondences
+
+    X = record.gaussians.means.detach().double().numpy()[:: max(1, len(record.gaussians.means) // n)][:n]
+    Xc = X @ T_wrong[:3, :3].T + T_wrong[:3, 3]
+    uv = Xc[:, :2] / Xc[:, 2:] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+
+    class Source:
+        def correspond(self, image, K_, mask=None):
+            return Correspondences(uv, X, np.ones(len(X)), {})
+
+    return Source()
+
+
+def test_select_keeps_the_hypothesis_whose_silhouette_fits(toy_record) -> None:
+    img, mask, K, T = query_view(toy_record, 5, 0.0)
+    T_wrong = T.copy()
+    T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
+    T_wrong[0, 3] += 0.03  # another viewpoint, off to the side: confident but wrong PnP
+    for select, expect in ((False, "pnp"), (True, "retrieval")):
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select))
+        init.attach(toy_record)
+        init.source = _wrong_source(toy_record, K, T_wrong)
+        res = init.initialize(img, K, mask)
+        assert res.name == expect and res.T_cam_obj is not None
+        if select:
+            sel = res.info["selected"]
+            assert sel["pose"] == "retrieval" and sel["retrieval_iou"] > sel["pnp_iou"] and res.matches is None
+        else:
+            np.testing.assert_allclose(res.T_cam_obj[:3, 3], T_wrong[:3, 3], atol=1e-4)
+
+
+def test_silhouette_scorer(toy_record) -> None:
+    from pgpose.errors import PgposeError
+    from pgpose.initializers.verify import SilhouetteScorer
+
+    img, mask, K, T = query_view(toy_record, 2, 10.0)
+    scorer = SilhouetteScorer(64)
+    with pytest.raises(PgposeError, match="attach"):
+        scorer.iou(T, K, mask)
+    scorer.attach(toy_record.gaussians)
+    shifted = T.copy()
+    shifted[0, 3] += 0.02
+    behind = T.copy()
+    behind[2, 3] = -1.0
+    assert scorer.iou(T, K, mask) > 0.85 > scorer.iou(shifted, K, mask)
+    assert scorer.iou(behind, K, mask) == 0.0
