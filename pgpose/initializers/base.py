@@ -32,6 +32,8 @@ class InitResult:
         info: extra numbers (correspondence counts, template index, in-plane angle, ...).
         matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the PnP inliers, for refiners
             that keep the pose consistent with them; None for retrieval.
+        alternatives: other hypotheses the initialiser considered and ranked lower; the pipeline
+            refines them too and keeps the pose with the lowest refined loss.
     """
 
     T_cam_obj: np.ndarray | None
@@ -44,6 +46,7 @@ class InitResult:
     status: str = "ok"
     info: dict[str, Any] = field(default_factory=dict)
     matches: tuple[np.ndarray, np.ndarray] | None = None
+    alternatives: list[InitResult] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly dict (the pose excluded; NaN becomes None)."""

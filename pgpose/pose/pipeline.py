@@ -130,10 +130,29 @@ class PosePipeline:
             return done(init.status, T_cam_obj=None, T_init=None, initializer=init_info, bbox=crop.bbox)
 
         t = time.perf_counter()
-        extra = {"matches": init.matches} if self._refiner_takes_matches and init.matches is not None else {}
-        ref = self.refiner.refine(crop_img, crop.K, crop_mask, init.T_cam_obj, **extra)
+        ref = self._refine_best(crop_img, crop.K, crop_mask, init)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
                     refiner=ref.summary(), bbox=crop.bbox)
+
+    def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
+        """Refine the initial pose and its alternatives (``init.alternatives``); keep the lowest final loss.
+
+        The reported initial pose stays the initialiser's choice; the winning
+        :class:`RefineResult` lists every candidate's initialiser and loss in ``info["hypotheses"]``.
+        """
+        cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
+        best, scores = None, []
+        for c in cands:
+            extra = {"matches": c.matches} if self._refiner_takes_matches and c.matches is not None else {}
+            r = self.refiner.refine(image, K, mask, c.T_cam_obj, **extra)
+            loss = r.loss if np.isfinite(r.loss) else np.inf
+            scores.append({"initializer": c.name, "loss": None if not np.isfinite(r.loss) else float(r.loss)})
+            if best is None or loss < (best.loss if np.isfinite(best.loss) else np.inf):
+                best = r
+                best.info = {**best.info, "from": c.name}
+        if len(cands) > 1:
+            best.info = {**best.info, "hypotheses": scores}
+        return best

@@ -80,3 +80,21 @@ def test_overlay(tmp_path, toy_record, frame) -> None:
     assert xs.min() > bb[0] - 40 and xs.max() < bb[2] + 40  # drawn around the object
     p = write_overlay(tmp_path / "o.png", img, K, None, toy_record.meta.box3d, "no pose")
     assert p.is_file()
+
+
+def test_alternative_hypotheses_are_refined_and_the_lower_loss_kept(toy_record, frame) -> None:
+    from pgpose.initializers.base import InitResult
+
+    img, mask, K, T = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    ci, cm = cut(img, crop), cut(mask, crop)
+    T_crop = T  # cropping keeps the camera's orientation and centre: the pose is the same
+    bad = T_crop.copy()
+    bad[:3, 3] += [0.03, 0.02, 0.05]
+    for first, second in ((bad, T_crop), (T_crop, bad)):
+        init = InitResult(first, "pnp", alternatives=[InitResult(second, "retrieval")])
+        ref = pipe._refine_best(ci, crop.K, cm, init)
+        assert [h["initializer"] for h in ref.info["hypotheses"]] == ["pnp", "retrieval"]
+        assert ref.info["from"] == ("retrieval" if first is bad else "pnp")
+        assert np.linalg.norm(ref.T_cam_obj[:3, 3] - T[:3, 3]) < 0.01

@@ -1,0 +1,84 @@
+"""Evaluation bookkeeping: the resumable journal, Table-1 summaries over seeds, result files, BOP CSV."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+
+import numpy as np
+import pytest
+
+from pgpose.eval.report import bop_csv, rows_csv, table1_markdown, write_eval
+from pgpose.eval.runner import RATE_KEYS, Journal, frame_subset, summarize
+
+
+def _row(obj: str, seed: int, frame: int, ok_init: bool, ok_ref: bool, status: str = "ok") -> dict:
+    T = np.eye(4)
+    T[:3, 3] = [0.01 * frame, -0.02, 0.5]
+
+    def errs(ok: bool) -> dict:
+        return {"adds": 0.001 if ok else 0.1, "re_deg": 1.0, "te_cm": 0.5, "proj2d_px": 2.0,
+                **{k: ok for k in RATE_KEYS}}
+
+    return {"key": f"full|{obj}|{seed}|{obj}-2|{frame}", "variant": "full", "object": obj, "seed": seed,
+            "sequence": f"{obj}-2", "frame": frame, "status": status, "diameter": 0.2,
+            "T_est": T.tolist() if status == "ok" else None, "init": errs(ok_init) if status == "ok" else None,
+            "refined": errs(ok_ref) if status == "ok" else None, "timings": {"init": 0.1, "refine": 1.0, "total": 1.2}}
+
+
+ROWS = [_row("box", 0, 0, True, True), _row("box", 0, 1, False, True), _row("mug", 0, 0, False, False),
+        _row("mug", 0, 1, False, False, status="object not found in the image"),
+        _row("box", 1, 0, True, True), _row("box", 1, 1, False, False), _row("mug", 1, 0, True, True),
+        _row("mug", 1, 1, False, False)]
+
+
+def test_summary_rates_mean_and_std_over_seeds() -> None:
+    s = summarize(ROWS)
+    box = s["objects"]["box"]["refined/adds_0.1d"]
+    assert box == {"mean": pytest.approx(75.0), "std": pytest.approx(25.0)}  # 100 % and 50 %
+    assert s["objects"]["mug"]["failed"] == 1 and s["objects"]["mug"]["frames"] == 2
+    # the average is taken per seed over objects, then mean +- std over seeds
+    assert s["average"]["refined/adds_0.1d"]["mean"] == pytest.approx(np.mean([(100 + 0) / 2, (50 + 50) / 2]))
+    assert s["objects"]["box"]["median_s/refine"] == pytest.approx(1.0)
+    md = table1_markdown(s, "full", 2)
+    assert "| full init |" in md and "75.0 ± 25.0" in md
+
+
+def test_bop_csv_format() -> None:
+    text = bop_csv(ROWS, {"box": 1, "mug": 2}, seed=0)
+    lines = list(csv.reader(io.StringIO(text)))
+    assert lines[0] == ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
+    assert len(lines) == 1 + 3  # seed 0, frames with an estimate
+    scene, im, obj, score, R, t, tm = lines[2]
+    assert (scene, im, obj, float(score)) == ("2", "1", "1", 1.0)
+    np.testing.assert_allclose(np.array(R.split(), float).reshape(3, 3), np.eye(3))
+    np.testing.assert_allclose(np.array(t.split(), float), [10.0, -20.0, 500.0])  # millimetres
+    assert float(tm) == pytest.approx(1.2)
+
+
+def test_rows_csv_and_written_results(tmp_path) -> None:
+    rows = list(csv.DictReader(io.StringIO(rows_csv(ROWS))))
+    assert len(rows) == len(ROWS) and rows[0]["time_refine"] == "1.0" and rows[3]["refined_adds"] == ""
+    settings = {"variant": "full", "seeds": [0, 1]}
+    paths = write_eval(tmp_path, ROWS, summarize(ROWS), [], {"name": "full"}, settings, {"box": 1, "mug": 2})
+    names = {p.name for p in paths}
+    assert {"results.json", "results.csv", "results.md", "bop.csv", "variant.json", "adds_curve.png", "per_object.png"} <= names
+    payload = json.loads((tmp_path / "results.json").read_text())
+    assert len(payload["frames"]) == len(ROWS) and payload["variant"] == {"name": "full"}
+    assert (tmp_path / "adds_curve.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_journal_resumes_and_skips_a_cut_line(tmp_path) -> None:
+    j = Journal(tmp_path / "journal.jsonl")
+    j.add(ROWS[0])
+    j.add(ROWS[1])
+    with open(tmp_path / "journal.jsonl", "a") as f:
+        f.write('{"key": "cut by a kill')  # an interrupted write
+    again = Journal(tmp_path / "journal.jsonl")
+    assert set(again.done) == {ROWS[0]["key"], ROWS[1]["key"]}
+
+
+def test_frame_subset() -> None:
+    assert frame_subset(5, 0) == [0, 1, 2, 3, 4] and frame_subset(3, 10) == [0, 1, 2]
+    assert frame_subset(30, 4) == [0, 10, 19, 29]
