@@ -285,3 +285,15 @@ def test_end_to_end_pnp_on_render(gaussians):
         e = pose_errors(Te, T[k], BOX, K[k], float(np.linalg.norm(2 * HALF)), False)
         good += e["re_deg"] < 20 and e["te_cm"] < 3
     assert good >= 3, stats
+
+
+def test_background_photos_are_the_same_in_every_process() -> None:
+    """The training backgrounds (hence the weights) must not depend on the process: a photo
+    generated at random (skimage's binary_blobs) is seeded."""
+    import subprocess
+    import sys
+
+    code = ("import hashlib, numpy as np; from pgpose.correspondences.learned.augment import _photo, TRAIN_PHOTOS; "
+            "print(hashlib.md5(b''.join(np.ascontiguousarray(_photo(n)).tobytes() for n in TRAIN_PHOTOS)).hexdigest())")
+    runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout for _ in range(2)}
+    assert len(runs) == 1

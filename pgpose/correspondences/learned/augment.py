@@ -37,7 +37,9 @@ def _photo(name: str) -> np.ndarray:
     """A bundled photo as (H, W, 3) float32 in [0, 1] (or (H, W) for grey photos)."""
     import skimage.data
 
-    img = np.asarray(getattr(skimage.data, name)())
+    fn = getattr(skimage.data, name)
+    # binary_blobs is generated at random unless seeded: unseeded, every process trained on other tiles
+    img = np.asarray(fn(rng=0) if name == "binary_blobs" else fn())
     if img.dtype == bool:
         img = img.astype(np.uint8) * 255
     if img.ndim == 3:
