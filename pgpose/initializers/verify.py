@@ -14,6 +14,8 @@ import numpy as np
 import torch
 
 from pgpose.errors import PgposeError
+from pgpose.render.fixed import FixedGaussians, fit_longer_side
+from pgpose.segmenters.grabcut import mask_iou
 
 
 class SilhouetteScorer:
@@ -29,14 +31,11 @@ class SilhouetteScorer:
         self.size = int(size)
         self.min_opacity = float(min_opacity)
         self.backend = backend
-        self._g: dict[str, torch.Tensor] | None = None
+        self._g: FixedGaussians | None = None
 
     def attach(self, gaussians: Any) -> None:
         """Keep the (opaque enough) Gaussians of a :class:`GaussianModel`."""
-        g = gaussians.detach()
-        keep = g.opacities > self.min_opacity
-        self._g = {"means": g.means[keep].float(), "quats": g.quats[keep].float(), "scales": g.scales[keep].float(),
-                   "opacities": g.opacities[keep].float(), "colors": g.sh[keep].float()}
+        self._g = FixedGaussians(gaussians, self.min_opacity)
 
     def iou(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> float:
         """IoU of the rendered silhouette (alpha > 0.5) and ``mask``.
@@ -49,25 +48,15 @@ class SilhouetteScorer:
         Returns:
             IoU in [0, 1] (0 when both are empty or the object is behind the camera).
         """
-        from pgpose.render import rasterize
-
         if self._g is None:
             raise PgposeError("SilhouetteScorer: call attach(gaussians) first")
         T = np.asarray(T_cam_obj, np.float64)
         if T[2, 3] <= 0:
             return 0.0
-        h, w = mask.shape
-        s = self.size / max(h, w)
-        sw, sh = max(1, round(w * s)), max(1, round(h * s))
-        Ks = np.asarray(K, np.float64).copy()
-        Ks[0] *= sw / w
-        Ks[1] *= sh / h
-        g = self._g
+        Ks, (sw, sh) = fit_longer_side(K, *mask.shape, self.size)
         with torch.no_grad():
-            out = rasterize(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
-                            torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32), sw, sh,
-                            backend=self.backend)
+            out = self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
+                                 (sw, sh), self.backend)
         rendered = out["alpha"].numpy() > 0.5
         small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
-        union = int((rendered | small).sum())
-        return float((rendered & small).sum()) / union if union else 0.0
+        return mask_iou(rendered, small)

@@ -46,7 +46,7 @@ from pgpose.refiners.losses import (
     silhouette_loss,
 )
 from pgpose.registry import register
-from pgpose.render import rasterize
+from pgpose.render.fixed import FixedGaussians, fit_longer_side
 from pgpose.types import check_pose
 
 
@@ -92,7 +92,7 @@ class GSRefiner:
     def __init__(self, cfg: GSRefinerConfig | None = None) -> None:
         self.cfg = cfg or GSRefinerConfig()
         self.cfg.check()
-        self._g: dict[str, torch.Tensor] | None = None
+        self._g: FixedGaussians | None = None
         self._center = torch.zeros(3, dtype=torch.float64)
         self._diameter = 1.0
 
@@ -104,24 +104,13 @@ class GSRefiner:
 
     def attach_gaussians(self, gaussians: Any, diameter: float, center: np.ndarray | None = None) -> None:
         """Use ``gaussians`` (a :class:`GaussianModel`) directly; ``center`` defaults to their mean."""
-        g = gaussians.detach()
-        keep = g.opacities > self.cfg.min_opacity
-        dev = torch.device(self.cfg.device)
-        self._g = {
-            "means": g.means[keep].float().to(dev),
-            "quats": g.quats[keep].float().to(dev),
-            "scales": g.scales[keep].float().to(dev),
-            "opacities": g.opacities[keep].float().to(dev),
-            "colors": g.sh[keep].float().to(dev),
-        }
-        c = g.means.double().mean(0).numpy() if center is None else np.asarray(center, np.float64)
+        self._g = FixedGaussians(gaussians, self.cfg.min_opacity, self.cfg.device)
+        c = gaussians.means.detach().double().mean(0).numpy() if center is None else np.asarray(center, np.float64)
         self._center = torch.as_tensor(c, dtype=torch.float64)
         self._diameter = float(diameter)
 
     def _render(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
-        g = self._g
-        return rasterize(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"], K, T, size[0], size[1],
-                         backend=self.cfg.backend)
+        return self._g.render(K, T, size, self.cfg.backend)
 
     def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
               dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
@@ -206,11 +195,7 @@ class GSRefiner:
         first_loss = last_loss = float("nan")
         terms: dict[str, float] = {}
         for si, (size, iters) in enumerate(zip(self.cfg.sizes, self.cfg.iterations, strict=True)):
-            s = size / max(h, w)
-            sw, sh = max(1, round(w * s)), max(1, round(h * s))
-            Ks = K.copy()
-            Ks[0] *= sw / w
-            Ks[1] *= sh / h
+            Ks, (sw, sh) = fit_longer_side(K, h, w, size)
             Kt = torch.as_tensor(Ks, dtype=torch.float32, device=dev)
             tgt = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
             m = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA)

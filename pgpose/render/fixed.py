@@ -1,0 +1,49 @@
+"""Rendering a fixed object at small sizes: what the pose refiner and hypothesis checks share."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from pgpose.render.rasterize import rasterize
+
+
+class FixedGaussians:
+    """An object's opaque-enough Gaussians, detached and ready to render at any pose.
+
+    Args:
+        gaussians: a :class:`~pgpose.representations.gaussians.GaussianModel`.
+        min_opacity: Gaussians with lower opacity are left out.
+        device: torch device of the kept tensors.
+    """
+
+    def __init__(self, gaussians: Any, min_opacity: float = 0.02, device: str | torch.device = "cpu") -> None:
+        g = gaussians.detach()
+        keep = g.opacities > min_opacity
+        dev = torch.device(device)
+        self.means = g.means[keep].float().to(dev)
+        self.quats = g.quats[keep].float().to(dev)
+        self.scales = g.scales[keep].float().to(dev)
+        self.opacities = g.opacities[keep].float().to(dev)
+        self.colors = g.sh[keep].float().to(dev)
+
+    def render(self, K: torch.Tensor, T: torch.Tensor, size: tuple[int, int], backend: str = "auto") -> dict[str, torch.Tensor]:
+        """:func:`pgpose.render.rasterize` of the object; ``size`` is ``(width, height)``."""
+        return rasterize(self.means, self.quats, self.scales, self.opacities, self.colors, K, T, size[0], size[1],
+                         backend=backend)
+
+
+def fit_longer_side(K: np.ndarray, height: int, width: int, side: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """Intrinsics and ``(width, height)`` of an image resized so its longer side is ``side`` px.
+
+    Shape:
+        K (3, 3) -> (3, 3)
+    """
+    s = side / max(height, width)
+    sw, sh = max(1, round(width * s)), max(1, round(height * s))
+    Ks = np.asarray(K, np.float64).copy()
+    Ks[0] *= sw / width
+    Ks[1] *= sh / height
+    return Ks, (sw, sh)
