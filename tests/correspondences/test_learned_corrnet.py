@@ -23,7 +23,7 @@ from pgpose.correspondences.learned.augment import background_pool, make_batch, 
 from pgpose.correspondences.learned.bank import render_bank, sample_views
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets
 from pgpose.correspondences.learned.symmetry import axis_rotations, symmetric_targets, symmetry_axis
-from pgpose.errors import RecordError, ShapeError
+from pgpose.errors import ConfigError, RecordError, ShapeError
 from pgpose.record import RecordMeta, write_record
 from pgpose.representations.gaussians import GaussianModel, rgb_to_sh0
 
@@ -199,6 +199,28 @@ def test_training_is_deterministic(gaussians, tiny_weights):
     assert not all(torch.equal(w0[k], other["state_dict"][k]) for k in w0)
     stats = tiny_weights[1]
     assert stats["iterations"] == 2 and 0 <= stats["val_mask_iou"] <= 1
+
+
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_training_precisions(gaussians, precision):
+    import dataclasses
+
+    cfg = dataclasses.replace(TINY, precision=precision)
+    weights, stats = train_corrnet(gaussians, BOX, ref_poses(), False, cfg, seed=0)
+    again, _ = train_corrnet(gaussians, BOX, ref_poses(), False, cfg, seed=0)
+    assert stats["precision"] == precision and np.isfinite(stats["final"]["loss"])
+    # master weights stay float32 whatever the arithmetic
+    assert all(v.dtype in (torch.float32, torch.int64) for v in weights["state_dict"].values())
+    assert all(torch.equal(v, again["state_dict"][k]) for k, v in weights["state_dict"].items())
+
+
+def test_precision_resolution():
+    from pgpose.correspondences.learned.precision import native_bfloat16, resolve_precision
+
+    assert resolve_precision("auto") == ("bfloat16" if native_bfloat16() else "float32")
+    assert resolve_precision("float32") == "float32"
+    with pytest.raises(ConfigError, match="corrnet.precision must be one of"):
+        resolve_precision("float16")
 
 
 def test_attach_without_weights(tmp_path, gaussians):

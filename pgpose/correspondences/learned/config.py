@@ -32,3 +32,6 @@ class CorrNetConfig:
     sym_steps: int = cfg_field(36, "rotations about the symmetry axis in the min-over-symmetries loss")
     val_views: int = cfg_field(32, "held-out synthetic crops for the reported validation mask IoU")
     backend: str = cfg_field("cpu", "rasterizer backend of the bank renders")
+    precision: str = cfg_field("auto", "network arithmetic while training: float32, bfloat16 (autocast; ~1.8x faster "
+                                       "where the CPU has native bfloat16) or auto (bfloat16 exactly there); "
+                                       "the resolved value is in corrnet.json and decides the weights")

@@ -16,6 +16,7 @@ from pgpose.correspondences.learned.bank import RenderBank, render_bank, sample_
 from pgpose.correspondences.learned.config import CorrNetConfig
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
+from pgpose.correspondences.learned.precision import autocast, resolve_precision
 from pgpose.correspondences.learned.symmetry import axis_rotations, box_frame, symmetry_axis
 from pgpose.errors import ConfigError
 from pgpose.representations.gaussians import GaussianModel
@@ -56,7 +57,8 @@ def train_corrnet(
         ref_poses: (V, 4, 4) reference ``T_cam_obj`` (viewpoint and distance ranges).
         symmetric: use the min-over-symmetries loss (see :mod:`.symmetry` for the axis rule).
         cfg: training configuration.
-        seed: seed of every random choice (same seed and ``cfg.threads`` -> same weights).
+        seed: seed of every random choice (same seed, ``cfg.threads`` and resolved
+            ``cfg.precision`` -> same weights).
         progress: ``(step, total, logs)`` callback; steps count bank renders then iterations.
         bank: a pre-rendered bank to reuse (else rendered here).
 
@@ -66,6 +68,7 @@ def train_corrnet(
     """
     cfg = cfg or CorrNetConfig()
     _check(cfg)
+    precision = resolve_precision(cfg.precision)
     centre, extent = box_frame(box3d)
     half = extent / 2
     axis = symmetry_axis(box3d) if symmetric else -1
@@ -102,7 +105,9 @@ def train_corrnet(
                 b = make_batch(bank, rng.integers(len(bank), size=cfg.batch_size), pool, rng,
                                relight_p=cfg.relight_p, occlude_p=cfg.occlude_p, strength=cfg.augment)
                 mask, coords, valid = downsample_targets(b["mask"], b["coords"], STRIDE)
-                out = net(b["image"].contiguous(memory_format=torch.channels_last))
+                with autocast(precision):
+                    out = net(b["image"].contiguous(memory_format=torch.channels_last))
+                out = {k: v.float() for k, v in out.items()}
                 lm = mask_loss(out["mask"], mask)
                 lc, l1 = coord_loss(out["coords"], out["log_scale"], coords, valid, rots, scale)
                 loss = lm + lc
@@ -146,5 +151,6 @@ def train_corrnet(
         "val_mask_iou": viou,
         "val_coord_l1": float(vl1),
         "stopped_early": it < cfg.iterations,
+        "precision": precision,
     }
     return weights, stats
