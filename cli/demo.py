@@ -19,6 +19,7 @@ def demo(
     profile: str = typer.Option("quick", "--profile", help="Build profile: quick (about a minute per object) or default."),
     frames_ref: int = typer.Option(60, "--frames-ref", help="Reference frames per demo object."),
     frames_test: int = typer.Option(16, "--frames-test", help="Test frames per demo object."),
+    workers: int = typer.Option(0, "--workers", min=0, help="Processes estimating frames in parallel (0: one per CPU core)."),
 ) -> None:
     """Synthesise the demo objects, build their records, estimate the test frames, report ADD(S).
 
@@ -46,7 +47,8 @@ def demo(
             err_console.print(f"[red]{p}")
         raise typer.Exit(2)
     err_console.rule("2/3 build the records and estimate every test frame")
-    settings = EvalSettings(variant="full", seeds=[seed], profile=profile, query_masks="learned", overlays=6)
+    settings = EvalSettings(variant="full", seeds=[seed], profile=profile, query_masks="learned", overlays=6,
+                            workers=workers)
     with stage_progress() as cb:
         res = run_eval(data, settings, store, out / "results", None, cb)
     err_console.rule("3/3 render the records")

@@ -9,12 +9,15 @@ from pgpose.cli._common import err_console, open_store, stage_progress
 from rich.console import Console
 from rich.table import Table
 
+#: Help of the --workers option.
+WORKERS_HELP = "Processes estimating frames in parallel (0: one per CPU core; 1: in this process). Same numbers either way."
 
-def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_masks: str, max_frames: int):
+
+def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_masks: str, max_frames: int, workers: int):
     from pgpose.eval.runner import EvalSettings
 
     return EvalSettings(variant=variant, overrides=list(set_), seeds=list(range(seeds)), profile=profile,
-                        query_masks=query_masks, max_frames=max_frames)
+                        query_masks=query_masks, max_frames=max_frames, workers=workers)
 
 
 def print_summary(console: Console, summary: dict, title: str, n_seeds: int) -> None:
@@ -44,6 +47,7 @@ def eval_cmd(
     query_masks: str = typer.Option("learned", "--query-masks", help="learned (the record's segmenter) or dataset (the test masks)."),
     max_frames: int = typer.Option(0, "--max-frames", help="At most this many frames per test sequence (0: all)."),
     set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE (variant slots or build stages)."),
+    workers: int = typer.Option(0, "--workers", min=0, help=WORKERS_HELP),
 ) -> None:
     """Build (or reuse) each object's record, estimate every test frame, report Table 1.
 
@@ -51,7 +55,7 @@ def eval_cmd(
     """
     from pgpose.eval.session import run_eval
 
-    settings = _settings(variant, set_, seeds, profile, query_masks, max_frames)
+    settings = _settings(variant, set_, seeds, profile, query_masks, max_frames, workers)
     with stage_progress() as cb:
         res = run_eval(data, settings, open_store(store), out, objects.split(",") if objects else None, cb)
     print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s))", seeds)
@@ -69,6 +73,7 @@ def ablate_cmd(
     store: Path = typer.Option(None, "--store", help="Record store folder (rows sharing a representation share records)."),
     query_masks: str = typer.Option("learned", "--query-masks", help="learned or dataset."),
     max_frames: int = typer.Option(0, "--max-frames", help="At most this many frames per test sequence (0: all)."),
+    workers: int = typer.Option(0, "--workers", min=0, help=WORKERS_HELP),
 ) -> None:
     """The paper's Table 2: ADD(S)@0.1d of each ablation variant, per object and on average."""
     from pgpose.eval.ablation import run_ablation
@@ -79,7 +84,7 @@ def ablate_cmd(
         raise typer.BadParameter("give --variant NAME (repeatable) or --all")
     with stage_progress() as cb:
         table = run_ablation(data, rows, seeds, profile, open_store(store), out, objects.split(",") if objects else None,
-                             query_masks, max_frames, cb)
+                             query_masks, max_frames, cb, workers)
     Console().print(table)
     err_console.print(f"ablation table: {out}/ablation.md (.json, .csv); per-row results in {out}/<variant>/")
 

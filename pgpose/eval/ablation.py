@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -12,6 +13,7 @@ from rich.table import Table
 
 from pgpose.eval.runner import EvalSettings
 from pgpose.eval.session import run_eval
+from pgpose.eval.workers import FramePool, resolve_workers
 from pgpose.record import RecordStore
 from pgpose.record.atomic import atomic_write_text
 from pgpose.variants import NAMED
@@ -28,16 +30,24 @@ def run_ablation(
     query_masks: str = "learned",
     max_frames: int = 0,
     progress: Callable[[str, int, int, dict], None] | None = None,
+    workers: int = 1,
 ) -> Table:
     """Evaluate every variant (records shared through the store), write ablation.{md,json,csv}.
+
+    Args:
+        workers: processes estimating frames in parallel (0: one per CPU core), shared by the rows.
 
     Returns:
         A rich table of ADD(S)@0.1d (refined; the ``init`` column is the initial pose).
     """
     results = {}
-    for v in variants:
-        settings = EvalSettings(variant=v, seeds=list(range(seeds)), profile=profile, query_masks=query_masks, max_frames=max_frames)
-        results[v] = run_eval(root, settings, store, out / v, objects, progress)["summary"]
+    n = resolve_workers(workers)
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(FramePool(n)) if n > 1 else None
+        for v in variants:
+            settings = EvalSettings(variant=v, seeds=list(range(seeds)), profile=profile, query_masks=query_masks,
+                                    max_frames=max_frames, workers=n)
+            results[v] = run_eval(root, settings, store, out / v, objects, progress, pool)["summary"]
     objs = list(next(iter(results.values()))["objects"])
     fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if seeds > 1 else (lambda d: f"{d['mean']:.1f}")
     table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s))")

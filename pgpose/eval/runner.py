@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from pgpose.errors import PgposeError
 from pgpose.eval.metrics import pose_errors
+from pgpose.eval.workers import FrameJob, FramePool, estimate_frame
 from pgpose.record import RecordStore
 from pgpose.types import ObjectData
 
@@ -41,6 +41,8 @@ class EvalSettings:
             sequences' own masks).
         max_frames: evaluate at most this many frames per test sequence (evenly spaced; 0 = all).
         overlays: overlay pictures written per object and seed (ground truth white, estimate green).
+        workers: processes estimating frames in parallel (1: in this process; 0: one per CPU
+            core); the numbers do not depend on it.
     """
 
     variant: str = "full"
@@ -50,6 +52,7 @@ class EvalSettings:
     query_masks: str = "learned"
     max_frames: int = 0
     overlays: int = 4
+    workers: int = 1
 
 
 def model_points(obj: ObjectData, n: int = 2000, seed: int = 0) -> np.ndarray:
@@ -104,11 +107,17 @@ def evaluate_object(
     journal: Journal,
     progress: Callable[[str, int, int, dict], None] | None = None,
     overlay_dir: Path | None = None,
+    pool: FramePool | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Build/reuse the record of ``obj`` and estimate all its test frames for one seed.
 
+    Args:
+        pool: worker processes to estimate the frames in (None: in this process). The rows are
+            the same either way.
+
     Returns:
-        The per-frame rows and the build information (record path, seconds, stage timings).
+        The per-frame rows (in frame order) and the build information (record path, seconds,
+        stage timings).
     """
     from pgpose.build import apply_profile, build_object
     from pgpose.pose import PosePipeline
@@ -118,51 +127,51 @@ def evaluate_object(
                        overrides=settings.overrides, progress=progress)
     build_s = time.perf_counter() - t0
     resolved, _ = apply_profile(settings.variant, settings.profile, settings.overrides)
-    pipe = PosePipeline(rec, resolved, query_segmenter=settings.query_masks)
     pts = model_points(obj)
-    rows = []
     frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), settings.max_frames)]
     with_overlay = set(frame_subset(len(frames), settings.overlays)) if overlay_dir is not None and settings.overlays > 0 else set()
-    for k, (seq, fr) in enumerate(frames):
-        key = f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}"
-        if key in journal.done:
-            rows.append(journal.done[key])
-        else:
-            image = fr.image()
-            mask = fr.mask() if settings.query_masks == "dataset" else None
-            try:
-                res = pipe.estimate(image, fr.K, mask=mask)
-                status, T_init, T_est = res.status, res.T_init, res.T_cam_obj
-                info = {"initializer": res.initializer, "refiner": res.refiner, "timings": res.timings}
-            except PgposeError as e:
-                status, T_init, T_est, info = f"error: {e}", None, None, {"timings": {}}
-            row = {
-                "key": key, "variant": settings.variant, "object": obj.name, "seed": seed, "sequence": seq.name,
-                "frame": fr.index, "image": str(fr.image_path), "status": status, "symmetric": obj.symmetric,
-                "diameter": obj.diameter,
-                "T_gt": fr.T_cam_obj.tolist(),
-                "T_init": None if T_init is None else np.asarray(T_init).tolist(),
-                "T_est": None if T_est is None else np.asarray(T_est).tolist(),
-                "K": fr.K.tolist(),
-                **info,
-            }
-            for tag, T in (("init", T_init), ("refined", T_est)):
-                if T is None:
-                    row[tag] = None
-                else:
-                    errs = pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter, obj.symmetric)
-                    row[tag] = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for k, v in errs.items()}
-            journal.add(row)
-            rows.append(row)
-            if k in with_overlay:
-                write_eval_overlay(overlay_dir / obj.name / f"seed{seed}_{seq.name}_{fr.index:04d}.png", image, fr.K,
-                                   fr.T_cam_obj, T_est, obj.box3d, row)
+    keys = [f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}" for seq, fr in frames]
+    rows: dict[int, dict[str, Any]] = {k: journal.done[key] for k, key in enumerate(keys) if key in journal.done}
+    todo = [k for k in range(len(frames)) if k not in rows]
+
+    def report() -> None:
         if progress:
-            last = rows[-1]
-            ok = last["refined"]["adds_0.1d"] if last.get("refined") else False
-            progress(f"pose {obj.name}", k + 1, len(frames), {"acc": float(np.mean([bool(r["refined"] and r["refined"]["adds_0.1d"]) for r in rows])) * 100, "ok": ok})
-    return rows, {"object": obj.name, "seed": seed, "record": str(rec.path), "build_s": build_s,
-                  "build_timings": dict(rec.meta.timings)}
+            ok = [bool(r["refined"] and r["refined"]["adds_0.1d"]) for r in rows.values()]
+            progress(f"pose {obj.name}", len(rows), len(frames), {"acc": float(np.mean(ok)) * 100 if ok else 0.0})
+
+    def finish(k: int, est: dict[str, Any]) -> None:
+        seq, fr = frames[k]
+        row = {
+            "key": keys[k], "variant": settings.variant, "object": obj.name, "seed": seed, "sequence": seq.name,
+            "frame": fr.index, "image": str(fr.image_path), "status": est["status"], "symmetric": obj.symmetric,
+            "diameter": obj.diameter, "T_gt": fr.T_cam_obj.tolist(), "T_init": est["T_init"], "T_est": est["T_est"],
+            "K": fr.K.tolist(), **est["info"],
+        }
+        for tag, T in (("init", est["T_init"]), ("refined", est["T_est"])):
+            if T is None:
+                row[tag] = None
+            else:
+                errs = pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter, obj.symmetric)
+                row[tag] = {n: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for n, v in errs.items()}
+        journal.add(row)
+        rows[k] = row
+        if k in with_overlay:
+            T_est = None if est["T_est"] is None else np.asarray(est["T_est"])
+            write_eval_overlay(overlay_dir / obj.name / f"seed{seed}_{seq.name}_{fr.index:04d}.png", fr.image(), fr.K,
+                               fr.T_cam_obj, T_est, obj.box3d, row)
+        report()
+
+    report()
+    if todo and pool is not None:
+        jobs = [FrameJob(str(rec.path), resolved.to_dict(), settings.query_masks, frames[k][1]) for k in todo]
+        for j, est in pool.run(jobs):
+            finish(todo[j], est)
+    elif todo:
+        pipe = PosePipeline(rec, resolved, query_segmenter=settings.query_masks)
+        for k in todo:
+            finish(k, estimate_frame(pipe, frames[k][1], settings.query_masks))
+    return [rows[k] for k in range(len(frames))], {"object": obj.name, "seed": seed, "record": str(rec.path),
+                                                   "build_s": build_s, "build_timings": dict(rec.meta.timings)}
 
 
 def write_eval_overlay(path: Path, image: np.ndarray, K: np.ndarray, T_gt: np.ndarray, T_est: np.ndarray | None,

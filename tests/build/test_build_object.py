@@ -10,42 +10,8 @@ from pgpose.data.onepose import read_object
 from pgpose.errors import ConfigError
 from pgpose.record import RecordStore
 
-#: Settings that make a build take seconds (tests check plumbing, not quality).
-TINY = [
-    "representation.iterations=24",
-    "representation.planar_iterations=8",
-    "representation.train_size=40",
-    "representation.init_points=400",
-    "representation.checkpoint_every=8",
-    "representation.fuse_views=6",
-    "points.render_size=40",
-    "points.max_views=6",
-    "templates.count=6",
-    "templates.size=32",
-    "corrnet.size=32",
-    "corrnet.width=4",
-    "corrnet.bank_views=4",
-    "corrnet.pool_size=4",
-    "corrnet.iterations=2",
-    "corrnet.batch_size=2",
-    "corrnet.val_views=2",
-]
 
-
-def tiny_overrides(variant="full"):
-    """TINY, minus fields the variant's representation or the registered stages do not have."""
-    from pgpose.build import stages
-
-    fields = apply_profile(variant, "quick")[0].configs["representation"]
-    keep = []
-    for o in TINY:
-        head, rest = o.split("=")[0].split(".", 1)
-        if (head == "representation" and rest in fields) or head in stages():
-            keep.append(o)
-    return keep
-
-
-def test_build_writes_a_complete_record(tiny_object, tmp_path):
+def test_build_writes_a_complete_record(tiny_object, tiny_overrides, tmp_path):
     obj = read_object(tiny_object)
     store = RecordStore(tmp_path)
     rec = build_object(obj, "full", store=store, seed=0, profile="quick", overrides=tiny_overrides())
@@ -81,7 +47,7 @@ def test_profile_and_override_errors():
     assert "quick" in PROFILES and "default" in PROFILES
 
 
-def test_interrupted_build_resumes_to_the_same_record(tiny_object, tmp_path, monkeypatch):
+def test_interrupted_build_resumes_to_the_same_record(tiny_object, tiny_overrides, tmp_path, monkeypatch):
     from pgpose.representations import trainer as trainer_mod
 
     obj = read_object(tiny_object)

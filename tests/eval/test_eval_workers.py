@@ -1,0 +1,43 @@
+"""Parallel frame estimation gives the rows of a serial run, frame for frame."""
+
+from __future__ import annotations
+
+import pytest
+
+from pgpose.errors import ConfigError
+from pgpose.eval.runner import EvalSettings
+from pgpose.eval.session import run_eval
+from pgpose.eval.workers import FramePool, resolve_workers
+from pgpose.record import RecordStore
+
+ESTIMATE_FIELDS = ("key", "status", "T_init", "T_est", "init", "refined")
+
+
+def test_workers_reproduce_the_serial_rows(tiny_object, tiny_overrides, tmp_path):
+    store = RecordStore(tmp_path / "store")
+    kw = dict(variant="full", overrides=tiny_overrides(), profile="quick", overlays=1)
+    serial = run_eval(tiny_object.parent, EvalSettings(workers=1, **kw), store, tmp_path / "serial")
+    parallel = run_eval(tiny_object.parent, EvalSettings(workers=2, **kw), store, tmp_path / "parallel")
+    assert len(serial["rows"]) == len(parallel["rows"]) >= 2
+    for a, b in zip(serial["rows"], parallel["rows"]):
+        assert {k: a[k] for k in ESTIMATE_FIELDS} == {k: b[k] for k in ESTIMATE_FIELDS}
+    assert _same_rates(serial["summary"], parallel["summary"])
+    assert list((tmp_path / "parallel" / "overlays").rglob("*.png"))
+
+
+def _same_rates(a, b):
+    """Summaries equal up to the timing medians (those differ between runs)."""
+
+    def strip(s):
+        return {o: {k: v for k, v in d.items() if not k.startswith("median_s/")} for o, d in s["objects"].items()}
+
+    return strip(a) == strip(b) and a["average"] == b["average"]
+
+
+def test_worker_counts():
+    assert resolve_workers(0) >= 1
+    assert resolve_workers(3) == 3
+    with pytest.raises(ConfigError, match="workers"):
+        resolve_workers(-1)
+    with pytest.raises(ConfigError, match="at least 2"):
+        FramePool(1)
