@@ -16,7 +16,7 @@ DEMO_SHAPES = ["box", "bottle"]
 def demo(
     out: Path = typer.Option(Path("demo-out"), "--out", help="Output folder (data, records, results, pictures)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the data, the builds and the estimation."),
-    profile: str = typer.Option("quick", "--profile", help="Build profile: quick (about a minute per object) or default."),
+    profile: str = typer.Option("quick", "--profile", help="Build profile: quick (about 2 minutes per object) or default (about 3)."),
     frames_ref: int = typer.Option(60, "--frames-ref", help="Reference frames per demo object."),
     frames_test: int = typer.Option(16, "--frames-test", help="Test frames per demo object."),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes estimating frames in parallel (0: one per CPU core)."),
