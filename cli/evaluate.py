@@ -74,6 +74,7 @@ def ablate_cmd(
     query_masks: str = typer.Option("learned", "--query-masks", help="learned or dataset."),
     max_frames: int = typer.Option(0, "--max-frames", help="At most this many frames per test sequence (0: all)."),
     workers: int = typer.Option(0, "--workers", min=0, help=WORKERS_HELP),
+    set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE for every row (e.g. corrnet.iterations=400)."),
 ) -> None:
     """The paper's Table 2: ADD(S)@0.1d of each ablation variant, per object and on average."""
     from pgpose.eval.ablation import run_ablation
@@ -84,7 +85,7 @@ def ablate_cmd(
         raise typer.BadParameter("give --variant NAME (repeatable) or --all")
     with stage_progress() as cb:
         table = run_ablation(data, rows, seeds, profile, open_store(store), out, objects.split(",") if objects else None,
-                             query_masks, max_frames, cb, workers)
+                             query_masks, max_frames, cb, workers, set_)
     Console().print(table)
     err_console.print(f"ablation table: {out}/ablation.md (.json, .csv); per-row results in {out}/<variant>/")
 

@@ -31,11 +31,14 @@ def run_ablation(
     max_frames: int = 0,
     progress: Callable[[str, int, int, dict], None] | None = None,
     workers: int = 1,
+    overrides: Sequence[str] = (),
 ) -> Table:
     """Evaluate every variant (records shared through the store), write ablation.{md,json,csv}.
 
     Args:
         workers: processes estimating frames in parallel (0: one per CPU core), shared by the rows.
+        overrides: ``KEY=VALUE`` overrides applied to every row after the row's own (each key
+            must exist in every row's components).
 
     Returns:
         A rich table of ADD(S)@0.1d (refined; the ``init`` column is the initial pose).
@@ -45,8 +48,8 @@ def run_ablation(
     with contextlib.ExitStack() as stack:
         pool = stack.enter_context(FramePool(n)) if n > 1 else None
         for v in variants:
-            settings = EvalSettings(variant=v, seeds=list(range(seeds)), profile=profile, query_masks=query_masks,
-                                    max_frames=max_frames, workers=n)
+            settings = EvalSettings(variant=v, overrides=list(overrides), seeds=list(range(seeds)), profile=profile,
+                                    query_masks=query_masks, max_frames=max_frames, workers=n)
             results[v] = run_eval(root, settings, store, out / v, objects, progress, pool)["summary"]
     objs = list(next(iter(results.values()))["objects"])
     fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if seeds > 1 else (lambda d: f"{d['mean']:.1f}")

@@ -1,0 +1,43 @@
+"""`pgpose eval` and `pgpose ablate` through the real CLI entry point, on a tiny synthetic object."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+from pgpose.cli.main import main
+
+
+def _overrides(tiny_overrides) -> list[str]:
+    return [a for o in tiny_overrides() for a in ("--set", o)]
+
+
+def test_eval_writes_every_report(tiny_object, tiny_overrides, tmp_path, capsys):
+    out = tmp_path / "eval"
+    rc = main(["eval", "--data", str(tiny_object.parent), "--profile", "quick", "--store", str(tmp_path / "store"),
+               "--out", str(out), "--workers", "1", *_overrides(tiny_overrides)])
+    assert rc in (0, None)
+    assert "Traceback" not in capsys.readouterr().err
+    for name in ("results.json", "results.csv", "results.md", "bop.csv", "adds_curve.png", "per_object.png"):
+        assert (out / name).is_file(), name
+    res = json.loads((out / "results.json").read_text())
+    assert res["variant"]["components"]["refiner"] == "gs" and len(res["frames"]) >= 2
+    with open(out / "bop.csv") as f:
+        head = next(csv.reader(f))
+    assert head == ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
+
+
+def test_ablate_rows_share_the_record(tiny_object, tiny_overrides, tmp_path, capsys):
+    out, store = tmp_path / "ablate", tmp_path / "store"
+    rc = main(["ablate", "--data", str(tiny_object.parent), "--variant", "full", "--variant", "no-refiner",
+               "--profile", "quick", "--store", str(store), "--out", str(out), *_overrides(tiny_overrides)])
+    assert rc in (0, None)
+    assert "Traceback" not in capsys.readouterr().err
+    table = json.loads((out / "ablation.json").read_text())
+    assert list(table) == ["full", "no-refiner"]
+    assert (out / "ablation.md").read_text().count("\n| ") == 3  # header + two rows
+    # no-refiner answers with the initial pose, which is the full row's initial pose
+    nr, full = table["no-refiner"]["average"], table["full"]["average"]
+    assert nr["refined/adds_0.1d"] == nr["init/adds_0.1d"] == full["init/adds_0.1d"]
+    records = [p for p in (store / "box").iterdir() if not p.name.startswith(".")]
+    assert len(records) == 1, records
