@@ -16,12 +16,13 @@ import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from pgpose.errors import ConfigError, PgposeError
+from pgpose.errors import ConfigError, EstimationError, PgposeError
 from pgpose.types import Frame
 
 
@@ -125,16 +126,26 @@ class FramePool:
         """Estimate ``jobs``; yields ``(position in jobs, estimate_frame result)`` in completion order.
 
         At most ``2 * workers`` jobs are in flight, so an interruption loses little work.
+
+        Raises:
+            EstimationError: a worker process died (killed, out of memory); the frames already
+                yielded are kept by the caller's journal.
         """
         pending: dict[Future, int] = {}
         nxt = 0
-        while nxt < len(jobs) or pending:
-            while nxt < len(jobs) and len(pending) < 2 * self.workers:
-                pending[self._pool.submit(_run_job, jobs[nxt])] = nxt
-                nxt += 1
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in sorted(done, key=pending.__getitem__):
-                yield pending.pop(f), f.result()
+        try:
+            while nxt < len(jobs) or pending:
+                while nxt < len(jobs) and len(pending) < 2 * self.workers:
+                    pending[self._pool.submit(_run_job, jobs[nxt])] = nxt
+                    nxt += 1
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=pending.__getitem__):
+                    result = f.result()
+                    yield pending.pop(f), result
+        except BrokenProcessPool:
+            raise EstimationError(
+                "a frame-estimation worker process died (killed or out of memory); the finished frames are kept: "
+                "run the same command again, with --workers 1 to estimate in this process") from None
 
     def close(self) -> None:
         """Stop the workers (pending jobs are cancelled)."""

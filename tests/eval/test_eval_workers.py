@@ -41,3 +41,20 @@ def test_worker_counts():
         resolve_workers(-1)
     with pytest.raises(ConfigError, match="at least 2"):
         FramePool(1)
+
+
+def test_a_dead_worker_is_a_clear_error(tiny_object):
+    import os
+    import signal
+
+    from pgpose.data.onepose import read_object
+    from pgpose.errors import EstimationError
+    from pgpose.eval.workers import FrameJob
+
+    frame = read_object(tiny_object).tests[0].frames[0]
+    with FramePool(2) as pool:
+        pool._pool.submit(int, 0).result()  # start the workers
+        for pid in list(pool._pool._processes):
+            os.kill(pid, signal.SIGKILL)
+        with pytest.raises(EstimationError, match="worker process died"):
+            list(pool.run([FrameJob("no-record", {}, "learned", frame)] * 3))
