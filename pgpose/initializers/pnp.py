@@ -26,6 +26,7 @@ from pgpose.errors import PgposeError
 from pgpose.initializers.base import InitResult, check_query
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
 from pgpose.initializers.solve import solve_pnp
+from pgpose.initializers.symmetry import near_symmetries
 from pgpose.initializers.verify import SilhouetteScorer
 
 
@@ -48,6 +49,12 @@ class PnPConfig:
     select_margin: float = cfg_field(0.0, "retrieval replaces the PnP pose only when its silhouette IoU is higher by this")
     keep_alternative: bool = cfg_field(False, "hand the other hypothesis on: the pipeline refines both and keeps the lower "
                                                "loss (4-object benchmark: refined 53.3 -> 55.0 %, twice the refine time)")
+    flip_hypotheses: bool = cfg_field(False, "also hand on the pose turned by each near-symmetry of the shape (found from "
+                                              "points.ply, else the Gaussians' centres); the pipeline refines every hypothesis and ranks them by edge "
+                                              "agreement (box 50.0 -> 66.7 %, wedge 44.8 -> 51.7 %; 3-4x the refine time)")
+    flip_max_chamfer: float = cfg_field(0.05, "a near-symmetry maps the point cloud onto itself within this mean distance "
+                                              "(fraction of the diameter)")
+    flip_max: int = cfg_field(3, "at most this many near-symmetries")
 
 
 @registry.register("initializer", "pnp", config=PnPConfig)
@@ -62,6 +69,7 @@ class PnPInitializer:
         self.source_error: str | None = None
         self.retrieval = RetrievalInitializer(self.cfg.retrieval) if (self.cfg.fallback or self.cfg.select) else None
         self.scorer = SilhouetteScorer(self.cfg.select_size) if self.cfg.select else None
+        self.flips: list[np.ndarray] = []
 
     def attach(self, record: Any) -> None:
         """Attach the correspondence source (errors are kept and reported by :meth:`initialize`)
@@ -77,6 +85,12 @@ class PnPInitializer:
             self.retrieval.attach(record)
         if self.scorer is not None:
             self.scorer.attach(record.gaussians)
+        self.flips = []
+        if self.cfg.flip_hypotheses:
+            cloud = record.points
+            pts = cloud.points if cloud is not None else record.gaussians.means.detach().double().numpy()
+            if len(pts) >= 10:
+                self.flips = near_symmetries(pts, float(record.meta.diameter), self.cfg.flip_max_chamfer, self.cfg.flip_max)
 
     def initialize(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> InitResult:
         """Initial pose of a query crop (see the module docstring).
@@ -107,7 +121,7 @@ class PnPInitializer:
                 matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
                 res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
-                res = self._select(res, image, K, mask)
+                res = self._with_flips(self._select(res, image, K, mask))
                 res.seconds = time.perf_counter() - t0
                 return res
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
@@ -115,10 +129,17 @@ class PnPInitializer:
             info["inliers"] = n_in
         if self.retrieval is None or not self.cfg.fallback:
             return InitResult(None, self.name, status=f"pnp failed: {reason}", seconds=time.perf_counter() - t0, info=info)
-        res = self.retrieval.initialize(image, K, mask)
+        res = self._with_flips(self.retrieval.initialize(image, K, mask))
         res.fallback = reason
         res.info = {**info, **res.info}
         res.seconds = time.perf_counter() - t0
+        return res
+
+    def _with_flips(self, res: InitResult) -> InitResult:
+        """Add ``T @ S`` for each near-symmetry ``S`` to the alternatives (``flip_hypotheses``)."""
+        if self.flips and res.T_cam_obj is not None:
+            res.alternatives = [*res.alternatives, *(InitResult(res.T_cam_obj @ S, f"{res.name}+flip{i}")
+                                                     for i, S in enumerate(self.flips))]
         return res
 
     def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None) -> InitResult:

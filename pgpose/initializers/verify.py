@@ -1,8 +1,12 @@
-"""Scoring pose hypotheses by how well the object's render covers the query mask.
+"""Scoring pose hypotheses by rendering the object's Gaussians at them.
 
 Two initialisers can disagree (PnP on learned correspondences, template retrieval); the pose
-whose rendered silhouette overlaps the query's mask best is the likelier one. Rendering the
-Gaussians' alpha at a small size costs a few milliseconds per hypothesis.
+whose rendered silhouette overlaps the query's mask best is the likelier one
+(:meth:`SilhouetteScorer.iou`). Hypotheses that differ by a near-symmetry of the shape have the
+same silhouette; the edges *inside* it (between faces, around a cap) still differ, and their
+orientations do not depend on the lighting: :meth:`SilhouetteScorer.orientation` measures how
+well the rendered image's gradient orientations agree with the query's. Rendering at a small
+size costs a few milliseconds per hypothesis.
 """
 
 from __future__ import annotations
@@ -37,6 +41,20 @@ class SilhouetteScorer:
         """Keep the (opaque enough) Gaussians of a :class:`GaussianModel`."""
         self._g = FixedGaussians(gaussians, self.min_opacity)
 
+    def _render(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> tuple[dict | None, np.ndarray]:
+        """The render at the scoring size (None behind the camera) and the query mask resized to it."""
+        if self._g is None:
+            raise PgposeError("SilhouetteScorer: call attach(gaussians) first")
+        T = np.asarray(T_cam_obj, np.float64)
+        Ks, (sw, sh) = fit_longer_side(K, *mask.shape, self.size)
+        small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
+        if T[2, 3] <= 0:
+            return None, small
+        with torch.no_grad():
+            out = self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
+                                 (sw, sh), self.backend)
+        return out, small
+
     def iou(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> float:
         """IoU of the rendered silhouette (alpha > 0.5) and ``mask``.
 
@@ -48,15 +66,42 @@ class SilhouetteScorer:
         Returns:
             IoU in [0, 1] (0 when both are empty or the object is behind the camera).
         """
-        if self._g is None:
-            raise PgposeError("SilhouetteScorer: call attach(gaussians) first")
-        T = np.asarray(T_cam_obj, np.float64)
-        if T[2, 3] <= 0:
+        out, small = self._render(T_cam_obj, K, mask)
+        return 0.0 if out is None else mask_iou(out["alpha"].numpy() > 0.5, small)
+
+    def orientation(self, T_cam_obj: np.ndarray, K: np.ndarray, image: np.ndarray, mask: np.ndarray,
+                    blur: float = 1.0) -> float:
+        """Gradient-orientation agreement of the render at a pose and the query crop.
+
+        ``sum (g_r . g_q)^2 / sqrt(sum |g_r|^4 sum |g_q|^4)`` over the pixels inside both the
+        rendered and the query silhouette (eroded by one pixel), with ``g`` the Sobel gradients
+        of the blurred grey images: 1 when every gradient is parallel (of either sign, so a
+        change of shading polarity does not matter), 0 when perpendicular.
+
+        Args:
+            T_cam_obj: (4, 4) pose hypothesis.
+            K: (3, 3) intrinsics of the crop.
+            image: (H, W, 3) uint8 RGB crop.
+            mask: (H, W) bool query mask.
+            blur: Gaussian blur (px, at the scoring size) before the gradients.
+
+        Returns:
+            The agreement in [0, 1] (0 without overlap).
+        """
+        out, small = self._render(T_cam_obj, K, mask)
+        if out is None:
             return 0.0
-        Ks, (sw, sh) = fit_longer_side(K, *mask.shape, self.size)
-        with torch.no_grad():
-            out = self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
-                                 (sw, sh), self.backend)
-        rendered = out["alpha"].numpy() > 0.5
-        small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
-        return mask_iou(rendered, small)
+        rendered = out["rgb"].numpy().astype(np.float32)
+        query = cv2.resize(image, small.shape[::-1], interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+        inside = cv2.erode((small & (out["alpha"].numpy() > 0.5)).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        if not inside.any():
+            return 0.0
+        grads = []
+        for img in (rendered, query):
+            grey = cv2.GaussianBlur(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), (0, 0), blur)
+            grads.append((cv2.Sobel(grey, cv2.CV_32F, 1, 0)[inside], cv2.Sobel(grey, cv2.CV_32F, 0, 1)[inside]))
+        (rx, ry), (qx, qy) = grads
+        dot = (rx * qx + ry * qy).astype(np.float64)
+        nr, nq = (rx * rx + ry * ry).astype(np.float64), (qx * qx + qy * qy).astype(np.float64)
+        den = np.sqrt((nr * nr).sum() * (nq * nq).sum())
+        return float((dot * dot).sum() / den) if den > 0 else 0.0

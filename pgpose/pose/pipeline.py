@@ -21,6 +21,7 @@ import numpy as np
 
 from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
+from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
@@ -40,17 +41,24 @@ class PosePipeline:
         overrides: ``slot.field=value`` overrides applied when ``variant`` is a string.
         working_size: side of the square working crop in pixels.
         margin: margin around the object's box on each side, as a fraction of its longer side.
+        hypothesis_tolerance: when the initialiser hands on several hypotheses, those whose
+            refined loss is within this fraction of the lowest are ranked by edge agreement
+            (:meth:`~pgpose.initializers.verify.SilhouetteScorer.orientation`); near-symmetric
+            flips have about the same loss.
 
     Raises:
         ConfigError / UnknownComponentError: a bad variant, override or query segmenter.
     """
 
     def __init__(self, record: Any, variant: ResolvedVariant | str = "full", query_segmenter: str = "learned",
-                 overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15) -> None:
+                 overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15,
+                 hypothesis_tolerance: float = 0.3) -> None:
         self.record = record
         self.variant = resolve(variant, list(overrides)) if isinstance(variant, str) else variant
         self.working_size = int(working_size)
         self.margin = float(margin)
+        self.hypothesis_tolerance = float(hypothesis_tolerance)
+        self._scorer: SilhouetteScorer | None = None
         self.locator = QueryLocator(record, query_segmenter)
         self.initializer = self.variant.build("initializer")
         self.initializer.attach(record)
@@ -138,21 +146,34 @@ class PosePipeline:
                     refiner=ref.summary(), bbox=crop.bbox)
 
     def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
-        """Refine the initial pose and its alternatives (``init.alternatives``); keep the lowest final loss.
+        """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
 
+        The best is the lowest final loss, or, among the candidates within
+        ``hypothesis_tolerance`` of it, the one whose render's edges agree best with the crop.
         The reported initial pose stays the initialiser's choice; the winning
-        :class:`RefineResult` lists every candidate's initialiser and loss in ``info["hypotheses"]``.
+        :class:`RefineResult` lists every candidate's initialiser, loss and edge agreement in
+        ``info["hypotheses"]``.
         """
         cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
-        best, scores = None, []
+        results, scores = [], []
         for c in cands:
             extra = {"matches": c.matches} if self._refiner_takes_matches and c.matches is not None else {}
             r = self.refiner.refine(image, K, mask, c.T_cam_obj, **extra)
-            loss = r.loss if np.isfinite(r.loss) else np.inf
+            results.append(r)
             scores.append({"initializer": c.name, "loss": None if not np.isfinite(r.loss) else float(r.loss)})
-            if best is None or loss < (best.loss if np.isfinite(best.loss) else np.inf):
-                best = r
-                best.info = {**best.info, "from": c.name}
+        losses = np.array([r.loss if np.isfinite(r.loss) else np.inf for r in results])
+        k = int(np.argmin(losses))
+        if len(cands) > 1 and mask is not None and np.isfinite(losses[k]):
+            near = [i for i in range(len(cands)) if losses[i] <= losses[k] * (1.0 + self.hypothesis_tolerance)]
+            if len(near) > 1:
+                if self._scorer is None:
+                    self._scorer = SilhouetteScorer(size=128)
+                    self._scorer.attach(self.record.gaussians)
+                for i in near:
+                    scores[i]["edges"] = round(self._scorer.orientation(results[i].T_cam_obj, K, image, mask), 4)
+                k = max(near, key=lambda i: scores[i]["edges"])
+        best = results[k]
+        best.info = {**best.info, "from": cands[k].name}
         if len(cands) > 1:
             best.info = {**best.info, "hypotheses": scores}
         return best

@@ -134,3 +134,36 @@ def test_silhouette_scorer(toy_record) -> None:
     behind[2, 3] = -1.0
     assert scorer.iou(T, K, mask) > 0.85 > scorer.iou(shifted, K, mask)
     assert scorer.iou(behind, K, mask) == 0.0
+
+
+def test_edge_agreement_prefers_the_true_pose(toy_record) -> None:
+    from pgpose.initializers.verify import SilhouetteScorer
+
+    img, mask, K, T = query_view(toy_record, 2, 10.0)
+    scorer = SilhouetteScorer(128)
+    scorer.attach(toy_record.gaussians)
+    turned = T.copy()
+    c = toy_record.gaussians.means.detach().double().mean(0).numpy()
+    R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # 90 deg about the object's z through its centre
+    S = np.eye(4)
+    S[:3, :3], S[:3, 3] = R, c - R @ c
+    turned = T @ S
+    true, other = scorer.orientation(T, K, img, mask), scorer.orientation(turned, K, img, mask)
+    assert 0.0 <= other < true <= 1.0
+    empty = np.zeros_like(mask)
+    assert scorer.orientation(T, K, img, empty) == 0.0
+
+
+def test_flip_hypotheses_are_handed_on(toy_record) -> None:
+    from pgpose.initializers.symmetry import near_symmetries
+
+    img, mask, K, T = query_view(toy_record, 2, 10.0)
+    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, flip_hypotheses=True, flip_max_chamfer=0.2))
+    init.attach(toy_record)
+    expected = near_symmetries(toy_record.gaussians.means.double().numpy(), float(toy_record.meta.diameter), 0.2, 3)
+    assert len(init.flips) == len(expected) >= 1
+    res = init.initialize(img, K, mask)
+    flips = [a for a in res.alternatives if "+flip" in a.name]
+    assert len(flips) == len(init.flips)
+    for a, S in zip(flips, init.flips):
+        np.testing.assert_allclose(a.T_cam_obj, res.T_cam_obj @ S)

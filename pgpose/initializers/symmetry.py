@@ -1,0 +1,102 @@
+"""Near-symmetries of an object's shape, found by registering its point cloud onto itself.
+
+A low-texture object that looks alike under a rotation (a carton turned 180 degrees about its
+long axis, a wedge about an axis near its length) gives learned correspondences that are
+confidently wrong by that rotation. :func:`near_symmetries` finds such rotations from the
+record's ``points.ply``: rotations by 180 and 90 degrees through the centroid about axes spread
+over the hemisphere are scored by the mean nearest-neighbour distance of the rotated cloud to
+itself; the best ones under ``max_chamfer`` are polished by ICP and returned as object-frame
+transforms ``S`` (a pose ``T`` then has the flipped hypothesis ``T @ S``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pgpose.errors import ShapeError
+
+
+def hemisphere_axes(n: int) -> np.ndarray:
+    """(n, 3) unit axes spread evenly over the upper hemisphere (a Fibonacci lattice)."""
+    i = np.arange(n) + 0.5
+    polar = np.arccos(1.0 - i / n)
+    azimuth = np.pi * (1.0 + 5.0**0.5) * i
+    return np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], 1)
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    x, y, z = axis
+    Kx = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * Kx + (1.0 - np.cos(angle)) * (Kx @ Kx)
+
+
+def _angle_deg(R: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def _icp(tree, Q: np.ndarray, R: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid ICP of ``Q @ R.T`` onto ``Q`` (point to point); returns ``(R, t)``."""
+    t = np.zeros(3)
+    for _ in range(iterations):
+        X = Q @ R.T + t
+        Y = Q[tree.query(X)[1]]
+        mx, my = X.mean(0), Y.mean(0)
+        U, _, Vt = np.linalg.svd((X - mx).T @ (Y - my))
+        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+        dR = Vt.T @ D @ U.T
+        R, t = dR @ R, dR @ (t - mx) + my
+    return R, t
+
+
+def near_symmetries(points: np.ndarray, diameter: float, max_chamfer: float = 0.05, max_count: int = 3,
+                    axes: int = 300, angles_deg: tuple[float, ...] = (180.0, 90.0), sample: int = 3000,
+                    icp_iterations: int = 15, seed: int = 0) -> list[np.ndarray]:
+    """Rotations that map the object's point cloud (nearly) onto itself.
+
+    Args:
+        points: (N, 3) object-frame points (``points.ply``).
+        diameter: object diameter (metres); distances are scored relative to it.
+        max_chamfer: keep rotations whose mean nearest-neighbour distance, before ICP, is below
+            this fraction of the diameter.
+        max_count: at most this many rotations, best first.
+        axes: candidate axes over the hemisphere.
+        angles_deg: candidate rotation angles about each axis.
+        sample: points used (a seeded subsample).
+        icp_iterations: ICP steps polishing each kept rotation.
+        seed: subsampling seed.
+
+    Returns:
+        (4, 4) object-frame transforms ``S`` (rotation about the centroid plus the ICP offset),
+        no two within 20 degrees of each other, none within 30 degrees of the identity.
+
+    Raises:
+        ShapeError: ``points`` is not (N, 3) with N >= 10.
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 10:
+        raise ShapeError(f"near_symmetries: expected (N, 3) points with N >= 10, got {P.shape}")
+    if len(P) > sample:
+        P = P[np.random.default_rng(seed).choice(len(P), sample, replace=False)]
+    c = P.mean(0)
+    Q = P - c
+    tree = cKDTree(Q)
+    scored = []
+    for ang in angles_deg:
+        for a in hemisphere_axes(axes):
+            R = _axis_angle(a, np.radians(ang))
+            scored.append((float(tree.query(Q @ R.T)[0].mean()) / diameter, R))
+    scored.sort(key=lambda x: x[0])
+    out: list[np.ndarray] = []
+    for score, R in scored:
+        if score > max_chamfer or len(out) >= max_count:
+            break
+        Rr, t = _icp(tree, Q, R, icp_iterations)
+        if _angle_deg(Rr) < 30.0 or any(_angle_deg(Rr @ S[:3, :3].T) < 20.0 for S in out):
+            continue
+        S = np.eye(4)
+        S[:3, :3] = Rr
+        S[:3, 3] = c + t - Rr @ c
+        out.append(S)
+    return out
