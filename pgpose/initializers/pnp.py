@@ -47,8 +47,9 @@ class PnPConfig:
     select: bool = cfg_field(True, "also run retrieval and keep the hypothesis whose render overlaps the query mask best")
     select_size: int = cfg_field(64, "longer side (px) at which the hypotheses' silhouettes are compared")
     select_margin: float = cfg_field(0.0, "retrieval replaces the PnP pose only when its silhouette IoU is higher by this")
-    keep_alternative: bool = cfg_field(False, "hand the other hypothesis on: the pipeline refines both and keeps the lower "
-                                               "loss (4-object benchmark: refined 53.3 -> 55.0 %, twice the refine time)")
+    keep_alternative: bool = cfg_field(False, "hand the other hypothesis on: the pipeline refines both and keeps the better "
+                                               "(PosePipeline.hypothesis_tolerance; by loss alone it gave refined 53.3 -> "
+                                               "55.0 % on the 4-object benchmark, at twice the refine time)")
     flip_hypotheses: bool = cfg_field(False, "also hand on the pose turned by each near-symmetry of the shape (found from "
                                               "points.ply, else the Gaussians' centres); the pipeline refines every hypothesis and ranks them by edge "
                                               "agreement (box 50.0 -> 66.7 %, wedge 44.8 -> 51.7 %; 3-4x the refine time)")

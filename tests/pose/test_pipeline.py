@@ -98,3 +98,31 @@ def test_alternative_hypotheses_are_refined_and_the_lower_loss_kept(toy_record, 
         assert [h["initializer"] for h in ref.info["hypotheses"]] == ["pnp", "retrieval"]
         assert ref.info["from"] == ("retrieval" if first is bad else "pnp")
         assert np.linalg.norm(ref.T_cam_obj[:3, 3] - T[:3, 3]) < 0.01
+
+
+def test_hypotheses_with_the_same_loss_are_ranked_by_edges(toy_record, frame) -> None:
+    from pgpose.initializers.base import InitResult
+    from pgpose.refiners.base import RefineResult
+
+    class SameLoss:
+        """A refiner that keeps the pose and reports the same loss for every hypothesis."""
+
+        def refine(self, image, K, mask, T_init):
+            return RefineResult(np.asarray(T_init).copy(), "same", loss=1.0)
+
+    img, mask, K, T = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    pipe.refiner, pipe._refiner_takes_matches = SameLoss(), False
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    ci, cm = cut(img, crop), cut(mask, crop)
+    c = toy_record.gaussians.means.detach().double().mean(0).numpy()
+    S = np.eye(4)
+    S[:3, :3] = [[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    S[:3, 3] = c - S[:3, :3] @ c
+    init = InitResult(T @ S, "pnp", alternatives=[InitResult(T, "pnp+flip0")])
+    ref = pipe._refine_best(ci, crop.K, cm, init)
+    assert ref.info["from"] == "pnp+flip0"
+    edges = [h["edges"] for h in ref.info["hypotheses"]]
+    assert edges[1] > edges[0]
+    pipe.hypothesis_tolerance = -1.0  # nothing within tolerance: the lowest loss (the first) wins
+    assert pipe._refine_best(ci, crop.K, cm, init).info["from"] == "pnp"
