@@ -43,17 +43,16 @@ class FrameJob:
     frame: Frame
 
 
-def estimate_frame(pipe: Any, frame: Frame, query_masks: str, image: np.ndarray | None = None) -> dict[str, Any]:
+def estimate_frame(pipe: Any, frame: Frame, query_masks: str) -> dict[str, Any]:
     """Run ``pipe`` on one frame; the fields of a result row that come from the estimate.
 
     Returns:
         ``{"status", "T_init", "T_est", "info"}`` with poses as nested lists (or None) and
         ``info`` holding the initializer, refiner and timings summaries.
     """
-    image = frame.image() if image is None else image
     mask = frame.mask() if query_masks == "dataset" else None
     try:
-        res = pipe.estimate(image, frame.K, mask=mask)
+        res = pipe.estimate(frame.image(), frame.K, mask=mask)
         status, T_init, T_est = res.status, res.T_init, res.T_cam_obj
         info = {"initializer": res.initializer, "refiner": res.refiner, "timings": res.timings}
     except PgposeError as e:

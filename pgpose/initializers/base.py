@@ -33,7 +33,7 @@ class InitResult:
         matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the PnP inliers, for refiners
             that keep the pose consistent with them; None for retrieval.
         alternatives: other hypotheses the initialiser considered and ranked lower; the pipeline
-            refines them too and keeps the pose with the lowest refined loss.
+            refines them too and keeps the best (see ``PosePipeline.hypothesis_tolerance``).
     """
 
     T_cam_obj: np.ndarray | None

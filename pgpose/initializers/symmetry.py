@@ -12,8 +12,11 @@ transforms ``S`` (a pose ``T`` then has the flipped hypothesis ``T @ S``).
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from pgpose.errors import ShapeError
+from pgpose.eval.metrics import re
+from pgpose.geometry.so3 import so3_exp
 
 
 def hemisphere_axes(n: int) -> np.ndarray:
@@ -22,16 +25,6 @@ def hemisphere_axes(n: int) -> np.ndarray:
     polar = np.arccos(1.0 - i / n)
     azimuth = np.pi * (1.0 + 5.0**0.5) * i
     return np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], 1)
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    x, y, z = axis
-    Kx = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + np.sin(angle) * Kx + (1.0 - np.cos(angle)) * (Kx @ Kx)
-
-
-def _angle_deg(R: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 def _icp(tree, Q: np.ndarray, R: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray]:
@@ -82,18 +75,16 @@ def near_symmetries(points: np.ndarray, diameter: float, max_chamfer: float = 0.
     c = P.mean(0)
     Q = P - c
     tree = cKDTree(Q)
-    scored = []
-    for ang in angles_deg:
-        for a in hemisphere_axes(axes):
-            R = _axis_angle(a, np.radians(ang))
-            scored.append((float(tree.query(Q @ R.T)[0].mean()) / diameter, R))
+    rotvecs = np.concatenate([hemisphere_axes(axes) * np.radians(ang) for ang in angles_deg])
+    rotations = so3_exp(torch.from_numpy(rotvecs)).numpy()
+    scored = [(float(tree.query(Q @ R.T)[0].mean()) / diameter, R) for R in rotations]
     scored.sort(key=lambda x: x[0])
     out: list[np.ndarray] = []
     for score, R in scored:
         if score > max_chamfer or len(out) >= max_count:
             break
         Rr, t = _icp(tree, Q, R, icp_iterations)
-        if _angle_deg(Rr) < 30.0 or any(_angle_deg(Rr @ S[:3, :3].T) < 20.0 for S in out):
+        if re(Rr, np.eye(3)) < 30.0 or any(re(Rr, S[:3, :3]) < 20.0 for S in out):
             continue
         S = np.eye(4)
         S[:3, :3] = Rr
