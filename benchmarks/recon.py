@@ -50,7 +50,7 @@ def ground_truth(mesh, K: np.ndarray, T: np.ndarray, w: int, h: int) -> tuple[np
     return depth.reshape(h, w), normal.reshape(h, w, 3)
 
 
-def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size: int) -> dict:
+def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size: int, overrides: list[str] = ()) -> dict:
     import torch
     import trimesh
 
@@ -69,7 +69,7 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
     sub = dataclasses.replace(obj, sequences=[dataclasses.replace(ref, frames=train), *obj.tests])
     with tempfile.TemporaryDirectory() as store:
         t0 = time.perf_counter()
-        rec = build_object(sub, variant, store=RecordStore(store), seed=seed, profile=profile, overrides=SKIP_STAGES)
+        rec = build_object(sub, variant, store=RecordStore(store), seed=seed, profile=profile, overrides=[*SKIP_STAGES, *overrides])
         build_s = time.perf_counter() - t0 - sum(rec.meta.timings.get(k, 0.0) for k in ("templates", "corrnet"))
         g = rec.gaussians
         pts = rec.points.points
@@ -124,10 +124,12 @@ def main() -> None:
     ap.add_argument("--configs", default=",".join(CONFIGS), help="subset of " + ",".join(CONFIGS))
     ap.add_argument("--data", type=Path, default=None, help="existing synthetic dataset root (else generated)")
     ap.add_argument("--out", type=Path, default=Path("runs/bench-recon"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override applied to every build (repeatable), e.g. representation.normal_weight=0.1")
     ap.add_argument("--one", nargs=2, metavar=("OBJ_DIR", "VARIANT"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(evaluate_one(a.one[0], a.one[1], a.profile, a.seed, a.eval_size)))
+        print(json.dumps(evaluate_one(a.one[0], a.one[1], a.profile, a.seed, a.eval_size, a.set)))
         return
 
     from rich.console import Console
@@ -146,7 +148,8 @@ def main() -> None:
         for name in a.configs.split(","):
             console.print(f"building {obj_dir.name} with {name} ...")
             r = run_json_subprocess([__file__, "--one", str(obj_dir), CONFIGS[name], "--profile", a.profile,
-                                     "--seed", str(a.seed), "--eval-size", str(a.eval_size)])
+                                     "--seed", str(a.seed), "--eval-size", str(a.eval_size),
+                                     *(f"--set={ov}" for ov in a.set)])
             rows.append({"config": name, **r})
     cols = ["psnr_db", "depth_err_pct", "normal_err_deg", "chamfer_pct", "build_s", "peak_rss_mb"]
     table = Table(title=f"reconstruction ({a.profile} profile, {a.frames_ref} reference frames, held out every {HOLDOUT_EVERY}th)")

@@ -255,7 +255,11 @@ def build_object(
 
     # 2. representation
     rep_cfg = resolved.config("representation")
-    views = _views_at(obj, masks, rep_cfg.train_size)
+    # A representation may train parts of its fit at a higher resolution (planar GS: the planar
+    # rounds); never above the frames' own, and never below the training resolution.
+    view_size = rep_cfg.view_size() if hasattr(rep_cfg, "view_size") else rep_cfg.train_size
+    view_size = max(rep_cfg.train_size, min(view_size, max(masks[0].shape)))
+    views = _views_at(obj, masks, view_size)
     rep = resolved.build("representation")
     if ck.has_checkpoint("fit"):
         st = ck.load_checkpoint("fit", weights_only=False)

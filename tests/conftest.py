@@ -25,6 +25,7 @@ TINY_BUILD = [
     "representation.iterations=24",
     "representation.planar_iterations=8",
     "representation.train_size=40",
+    "representation.planar_train_size=48",
     "representation.init_points=400",
     "representation.checkpoint_every=8",
     "representation.fuse_views=6",

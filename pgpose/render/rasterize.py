@@ -60,7 +60,7 @@ def rasterize(
     """Differentiably render 3D Gaussians with a pinhole camera.
 
     Pixel convention: pixel ``(i, j)`` (row, column) has its centre at image coordinates
-    ``(u, v) = (j, i)`` (OpenCV; see :mod:`pgpose.geometry.camera`). Gaussians with camera
+    ``(u, v) = (j + 0.5, i + 0.5)`` (see :mod:`pgpose.geometry.camera`). Gaussians with camera
     ``z <= near`` are culled. Compositing is front to back with ``alpha = min(0.99, o G)``,
     contributions below 1/255 skipped, and termination once transmittance would drop below 1e-4.
     Gradients reach every Gaussian parameter and ``T_cam_world`` (e.g. through

@@ -35,7 +35,7 @@ from pgpose.representations.losses import coplanarity_loss, normal_consistency_l
 from pgpose.representations.planes import PlaneDetectionConfig, PlaneSet, detect_planes, plane_change
 from pgpose.representations.render_cloud import render_cloud
 from pgpose.representations.vanilla import VanillaConfig, init_gaussians, train_stage
-from pgpose.representations.views import TrainView
+from pgpose.representations.views import TrainView, resize_views
 
 
 @dataclass
@@ -43,6 +43,9 @@ class PGSConfig(VanillaConfig):
     """Planar GS: vanilla fields train G(0); the fields below drive the planar rounds."""
 
     planar_iterations: int = cfg_field(500, "optimisation steps per planar round")
+    planar_train_size: int = cfg_field(
+        256, "training resolution of plane detection and the planar rounds, longer side in pixels (0: train_size); "
+        "flattened Gaussians on texture-free faces are placed only to about a pixel, so depth improves with it")
     rounds: int = cfg_field(2, "maximum rounds of plane detection + planar optimisation")
     photo_weight: float = cfg_field(1.0, "lambda_photo: weight of the photometric + silhouette loss")
     normal_weight: float = cfg_field(0.02, "lambda_norm: weight of the depth-normal vs Gaussian-normal loss")
@@ -56,6 +59,10 @@ class PGSConfig(VanillaConfig):
     fuse_voxel: float = cfg_field(0.005, "voxel size of the fused cloud, as a fraction of the diameter")
     planes: PlaneDetectionConfig = cfg_field(PlaneDetectionConfig(), "plane detection (RANSAC on local neighbourhoods)")
     converge_angle_deg: float = cfg_field(2.0, "planes have stopped changing when their mean normal change is below this")
+
+    def view_size(self) -> int:
+        """Longer image side of the views ``fit`` needs: the larger of the two training resolutions."""
+        return max(self.train_size, self.planar_train_size)
 
 
 def fused_cloud(model: GaussianModel, views: Sequence[TrainView], cfg: PGSConfig, diameter: float):
@@ -105,12 +112,22 @@ class PlanarGS:
         progress: Progress | None = None,
         checkpoints: Checkpointer | None = None,
     ) -> FitResult:
-        """Train PGS on ``views`` (see the module docstring); arguments as :meth:`VanillaGS.fit`."""
+        """Train PGS on ``views`` (see the module docstring); arguments as :meth:`VanillaGS.fit`.
+
+        ``G(0)`` trains on the views resized to ``train_size``, plane detection and the planar
+        rounds on them resized to ``planar_train_size`` (when set; views are never enlarged for
+        it, so it is capped at the size of the views given).
+        """
         cfg = self.cfg
         ck = checkpoints or NoCheckpoints()
         stats: dict = {"rounds": []}
-        model = init_gaussians(cfg, views, box3d, seed)
-        model, _ = train_stage("vanilla", model, views, diameter, cfg.iterations, cfg, seed, ck, progress)
+        given = max(views[0].height, views[0].width)
+        planar_size = min(cfg.planar_train_size or cfg.train_size, given)
+        base_views = resize_views(views, cfg.train_size)
+        views = resize_views(views, planar_size)
+        stats["planar_train_size"] = planar_size
+        model = init_gaussians(cfg, base_views, box3d, seed)
+        model, _ = train_stage("vanilla", model, base_views, diameter, cfg.iterations, cfg, seed, ck, progress)
         planes: PlaneSet | None = None
         for r in range(cfg.rounds):
             t0 = time.perf_counter()

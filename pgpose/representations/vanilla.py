@@ -19,7 +19,7 @@ from pgpose.representations.densify import DensifyConfig
 from pgpose.representations.gaussians import GaussianModel
 from pgpose.representations.hull import hull_surface_points
 from pgpose.representations.trainer import GaussianTrainer, OptimConfig
-from pgpose.representations.views import TrainView
+from pgpose.representations.views import TrainView, resize_views
 
 
 @dataclass
@@ -37,6 +37,10 @@ class VanillaConfig:
     densify: DensifyConfig = cfg_field(DensifyConfig(), "adaptive density control")
     checkpoint_every: int = cfg_field(250, "save a resumable checkpoint every this many steps")
     backend: str = cfg_field("auto", "rasterizer backend used for training")
+
+    def view_size(self) -> int:
+        """Longer image side, in pixels, of the views the build hands to ``fit``."""
+        return self.train_size
 
 
 def init_gaussians(cfg: VanillaConfig, views: Sequence[TrainView], box3d: np.ndarray, seed: int) -> GaussianModel:
@@ -98,7 +102,7 @@ class VanillaGS:
         progress: Progress | None = None,
         checkpoints: Checkpointer | None = None,
     ) -> FitResult:
-        """Train on ``views`` (already at ``cfg.train_size``).
+        """Train on ``views`` (resized to ``cfg.train_size`` where they are not).
 
         Args:
             views: reference views with masks.
@@ -109,6 +113,7 @@ class VanillaGS:
             checkpoints: where resumable stage states go.
         """
         ck = checkpoints or NoCheckpoints()
+        views = resize_views(views, self.cfg.train_size)
         model = init_gaussians(self.cfg, views, box3d, seed)
         model, hist = train_stage("vanilla", model, views, diameter, self.cfg.iterations, self.cfg, seed, ck, progress)
         return FitResult(model, None, {"final_photo": hist[-1]["photo"] if hist else None, "gaussians": model.num})

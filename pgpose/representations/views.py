@@ -64,6 +64,34 @@ def make_view(image: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_obj: np.
     )
 
 
+def resize_view(view: TrainView, size: int) -> TrainView:
+    """``view`` with its longer side resized to ``size`` pixels (itself when it already is).
+
+    The image is area-averaged and the mask re-binarised at 0.5, as :func:`make_view` does, so
+    down-sizing a view gives the same result as making it at ``size`` from the frame (up to the
+    rounding of already-resized pixels).
+    """
+    h, w = view.height, view.width
+    if max(h, w) == size:
+        return view
+    cam = Camera(view.K.numpy().astype(np.float64), w, h).scaled(size / max(h, w))
+    interp = cv2.INTER_AREA if size < max(h, w) else cv2.INTER_LINEAR
+    img = cv2.resize(view.image.numpy(), (cam.width, cam.height), interpolation=interp)
+    m = cv2.resize(view.mask.numpy(), (cam.width, cam.height), interpolation=interp)
+    return TrainView(
+        image=torch.from_numpy(np.ascontiguousarray(img, dtype=np.float32)),
+        mask=torch.from_numpy((m > 0.5).astype(np.float32)),
+        K=torch.from_numpy(cam.K.astype(np.float32)),
+        T_cam_obj=view.T_cam_obj,
+        index=view.index,
+    )
+
+
+def resize_views(views: Seq[TrainView], size: int) -> list[TrainView]:
+    """:func:`resize_view` for every view."""
+    return [resize_view(v, size) for v in views]
+
+
 def make_views(frames: Seq[Frame], masks: Seq[np.ndarray], size: int) -> list[TrainView]:
     """:func:`make_view` for every frame (images are read here)."""
     return [make_view(f.image(), m, f.K, f.T_cam_obj, size, f.index) for f, m in zip(frames, masks)]

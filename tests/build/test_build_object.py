@@ -21,6 +21,8 @@ def test_build_writes_a_complete_record(tiny_object, tiny_overrides, tmp_path):
     assert meta["variant"]["components"]["representation"] == "pgs"
     assert meta["seed"] == 0 and meta["format_version"] == 1 and "fit" in meta["timings"]
     assert rec.gaussians.num > 0 and len(rec.points) > 0
+    # G(0) trained at train_size (40), the planar rounds at planar_train_size (48 <= the 64 px frames)
+    assert meta["info"]["fit"]["planar_train_size"] == 48
     # the points lie on the object: inside its (slightly grown) box
     lo, hi = obj.box3d.min(0), obj.box3d.max(0)
     pad = 0.1 * (hi - lo)
