@@ -32,6 +32,14 @@ def test_build_writes_a_complete_record(tiny_object, tiny_overrides, tmp_path):
     assert not store.checkpoint_dir(obj.name, rec.meta.key).names()
 
 
+def test_planar_rounds_never_train_above_the_frames_resolution(tiny_object, tiny_overrides, tmp_path):
+    obj = read_object(tiny_object)  # 64 px frames
+    over = [o for o in tiny_overrides() if not o.startswith("representation.planar_train_size")]
+    rec = build_object(obj, "full", store=RecordStore(tmp_path), seed=0, profile="quick",
+                       overrides=[*over, "representation.planar_train_size=256"])
+    assert rec.meta.info["fit"]["planar_train_size"] == 64
+
+
 def test_variants_sharing_a_representation_share_the_record(tiny_object):
     a, sa = apply_profile("full", "quick")
     b, sb = apply_profile("no-refiner", "quick")
