@@ -39,6 +39,29 @@ class TrainView:
         return int(self.image.shape[0])
 
 
+def _resized(image: np.ndarray, mask: np.ndarray, K: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Area-resize ``image`` and ``mask`` to ``size`` px on the longer side.
+
+    Returns:
+        The resized image (same dtype), the mask re-binarised at 0.5 and the scaled K.
+    """
+    h, w = image.shape[:2]
+    cam = Camera(np.asarray(K, np.float64), w, h).scaled(size / max(h, w))
+    img = cv2.resize(image, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
+    m = cv2.resize(mask.astype(np.float32), (cam.width, cam.height), interpolation=cv2.INTER_AREA) > 0.5
+    return img, m, cam.K
+
+
+def _to_view(image: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_obj, index: int) -> TrainView:
+    return TrainView(
+        image=torch.from_numpy(np.ascontiguousarray(image, dtype=np.float32)),
+        mask=torch.from_numpy(mask.astype(np.float32)),
+        K=torch.from_numpy(K.astype(np.float32)),
+        T_cam_obj=torch.as_tensor(np.asarray(T_cam_obj, dtype=np.float32)),
+        index=index,
+    )
+
+
 def make_view(image: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray, size: int, index: int = 0) -> TrainView:
     """Resize one frame to ``size`` pixels on its longer side and convert it to a :class:`TrainView`.
 
@@ -50,41 +73,20 @@ def make_view(image: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_obj: np.
         size: target size of the longer side in pixels.
         index: frame index kept for reference.
     """
-    h, w = image.shape[:2]
-    s = size / max(h, w)
-    cam = Camera(K, w, h).scaled(s)
-    img = cv2.resize(image, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
-    m = cv2.resize(mask.astype(np.float32), (cam.width, cam.height), interpolation=cv2.INTER_AREA)
-    return TrainView(
-        image=torch.from_numpy(img.astype(np.float32) / 255.0),
-        mask=torch.from_numpy((m > 0.5).astype(np.float32)),
-        K=torch.from_numpy(cam.K.astype(np.float32)),
-        T_cam_obj=torch.from_numpy(np.asarray(T_cam_obj, dtype=np.float32)),
-        index=index,
-    )
+    img, m, Ks = _resized(image, mask, K, size)
+    return _to_view(img.astype(np.float32) / 255.0, m, Ks, T_cam_obj, index)
 
 
 def resize_view(view: TrainView, size: int) -> TrainView:
     """``view`` with its longer side resized to ``size`` pixels (itself when it already is).
 
-    The image is area-averaged and the mask re-binarised at 0.5, as :func:`make_view` does, so
-    down-sizing a view gives the same result as making it at ``size`` from the frame (up to the
-    rounding of already-resized pixels).
+    Resized as :func:`make_view` resizes a frame, so down-sizing a view gives the same result as
+    making it at ``size`` from the frame (up to the rounding of already-resized pixels).
     """
-    h, w = view.height, view.width
-    if max(h, w) == size:
+    if max(view.height, view.width) == size:
         return view
-    cam = Camera(view.K.numpy().astype(np.float64), w, h).scaled(size / max(h, w))
-    interp = cv2.INTER_AREA if size < max(h, w) else cv2.INTER_LINEAR
-    img = cv2.resize(view.image.numpy(), (cam.width, cam.height), interpolation=interp)
-    m = cv2.resize(view.mask.numpy(), (cam.width, cam.height), interpolation=interp)
-    return TrainView(
-        image=torch.from_numpy(np.ascontiguousarray(img, dtype=np.float32)),
-        mask=torch.from_numpy((m > 0.5).astype(np.float32)),
-        K=torch.from_numpy(cam.K.astype(np.float32)),
-        T_cam_obj=view.T_cam_obj,
-        index=view.index,
-    )
+    img, m, Ks = _resized(view.image.numpy(), view.mask.numpy(), view.K.numpy(), size)
+    return _to_view(img, m, Ks, view.T_cam_obj.numpy(), view.index)
 
 
 def resize_views(views: Seq[TrainView], size: int) -> list[TrainView]:
