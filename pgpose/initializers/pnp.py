@@ -45,7 +45,11 @@ class PnPConfig:
     retrieval: RetrievalConfig = cfg_field(RetrievalConfig(), "settings of the retrieval fallback")
     seed: int = cfg_field(0, "RANSAC seed")
     select: bool = cfg_field(True, "also run retrieval and keep the hypothesis whose render overlaps the query mask best")
-    select_size: int = cfg_field(64, "longer side (px) at which the hypotheses' silhouettes are compared")
+    select_size: int = cfg_field(128, "longer side (px) at which the hypotheses' silhouettes are compared (at 64 px "
+                                      "quick-profile Gaussians render about 6 % too large in area)")
+    fit_translation: bool = cfg_field(True, "move the PnP pose's translation so its silhouette's centroid and area match "
+                                            "the query mask (PnP on regressed coordinates puts the object too close); "
+                                            "kept only where the silhouette IoU improves")
     select_margin: float = cfg_field(0.0, "retrieval replaces the PnP pose only when its silhouette IoU is higher by this")
     keep_alternative: bool = cfg_field(False, "hand the other hypothesis on: the pipeline refines both and keeps the better "
                                                "(PosePipeline.hypothesis_tolerance; by loss alone it gave refined 53.3 -> "
@@ -69,7 +73,8 @@ class PnPInitializer:
         self.source: Any = None
         self.source_error: str | None = None
         self.retrieval = RetrievalInitializer(self.cfg.retrieval) if (self.cfg.fallback or self.cfg.select) else None
-        self.scorer = SilhouetteScorer(self.cfg.select_size) if self.cfg.select else None
+        self.scorer = SilhouetteScorer(self.cfg.select_size) if (self.cfg.select or self.cfg.fit_translation) else None
+        self.center = np.zeros(3)
         self.flips: list[np.ndarray] = []
 
     def attach(self, record: Any) -> None:
@@ -86,6 +91,9 @@ class PnPInitializer:
             self.retrieval.attach(record)
         if self.scorer is not None:
             self.scorer.attach(record.gaussians)
+        box = record.meta.box3d
+        self.center = (np.asarray(box, np.float64).mean(axis=0) if box is not None
+                       else record.gaussians.means.detach().double().mean(0).numpy())
         self.flips = []
         if self.cfg.flip_hypotheses:
             cloud = record.points
@@ -122,7 +130,7 @@ class PnPInitializer:
                 matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
                 res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
-                res = self._with_flips(self._select(res, image, K, mask))
+                res = self._with_flips(self._select(self._fit(res, K, mask), image, K, mask))
                 res.seconds = time.perf_counter() - t0
                 return res
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
@@ -136,6 +144,15 @@ class PnPInitializer:
         res.seconds = time.perf_counter() - t0
         return res
 
+    def _fit(self, res: InitResult, K: np.ndarray, mask: np.ndarray | None) -> InitResult:
+        """The PnP pose with its translation fitted to the mask's silhouette (``fit_translation``)."""
+        if not self.cfg.fit_translation or self.scorer is None or mask is None or not mask.any():
+            return res
+        T, before, after = self.scorer.fit_translation(res.T_cam_obj, K, mask, self.center)
+        res.info = {**res.info, "translation_fit": {"iou_before": round(before, 4), "iou_after": round(after, 4)}}
+        res.T_cam_obj = T
+        return res
+
     def _with_flips(self, res: InitResult) -> InitResult:
         """Add ``T @ S`` for each near-symmetry ``S`` to the alternatives (``flip_hypotheses``)."""
         if self.flips and res.T_cam_obj is not None:
@@ -145,7 +162,7 @@ class PnPInitializer:
 
     def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None) -> InitResult:
         """The PnP pose, or the retrieval pose when its silhouette fits the query mask better."""
-        if self.scorer is None or self.retrieval is None or mask is None or not mask.any():
+        if not self.cfg.select or self.scorer is None or self.retrieval is None or mask is None or not mask.any():
             return pnp
         ret = self.retrieval.initialize(image, K, mask)
         if ret.T_cam_obj is None:

@@ -69,6 +69,53 @@ class SilhouetteScorer:
         out, small = self._render(T_cam_obj, K, mask)
         return 0.0 if out is None else mask_iou(out["alpha"].numpy() > 0.5, small)
 
+    def fit_translation(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray, center: np.ndarray,
+                        iterations: int = 3) -> tuple[np.ndarray, float, float]:
+        """Move a pose's translation so its silhouette's centroid and area match the mask's.
+
+        The rotation is kept. Each iteration renders the silhouette, shifts the object's centre
+        in the image by the centroid difference and scales its distance by
+        ``sqrt(rendered area / mask area)``. PnP on regressed coordinates places the object
+        too close (predictions shrink towards the object's centre where they are unsure), while
+        its rotation is usually better than its depth; the silhouette pins the depth.
+
+        Args:
+            T_cam_obj: (4, 4) pose hypothesis.
+            K: (3, 3) intrinsics of the crop.
+            mask: (H, W) bool query mask.
+            center: (3,) object-frame point about which the pose moves (the box centre).
+            iterations: render-and-move steps.
+
+        Returns:
+            ``(T, iou_before, iou_after)``: the pose with the best silhouette IoU seen (the
+            input pose when no step improves it) and the IoUs before and after.
+        """
+        T = np.array(T_cam_obj, np.float64)
+        center = np.asarray(center, np.float64)
+        best_T, best_iou, first = T.copy(), -1.0, 0.0
+        for it in range(iterations + 1):
+            out, small = self._render(T, K, mask)
+            if out is None:
+                break
+            alpha = out["alpha"].numpy() > 0.5
+            iou = mask_iou(alpha, small)
+            if it == 0:
+                first = iou
+            if iou > best_iou:
+                best_T, best_iou = T.copy(), iou
+            if it == iterations or alpha.sum() < 4 or small.sum() < 4:
+                break
+            Ks, _ = fit_longer_side(K, *mask.shape, self.size)
+            ys, xs = np.nonzero(alpha)
+            ym, xm = np.nonzero(small)
+            c = T[:3, :3] @ center + T[:3, 3]
+            p = Ks @ c
+            uv = p[:2] / p[2] + np.array([xm.mean() - xs.mean(), ym.mean() - ys.mean()])
+            ray = np.linalg.solve(Ks, np.array([uv[0], uv[1], 1.0]))
+            c_new = ray / ray[2] * (c[2] * np.sqrt(alpha.sum() / small.sum()))
+            T[:3, 3] = c_new - T[:3, :3] @ center
+        return best_T, float(first), float(max(best_iou, 0.0))
+
     def orientation(self, T_cam_obj: np.ndarray, K: np.ndarray, image: np.ndarray, mask: np.ndarray,
                     blur: float = 1.0) -> float:
         """Gradient-orientation agreement of the render at a pose and the query crop.

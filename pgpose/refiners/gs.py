@@ -54,7 +54,8 @@ from pgpose.types import check_pose
 class GSRefinerConfig:
     """Configuration of the ``gs`` refiner."""
 
-    sizes: list[int] = cfg_field([64, 128], "render sizes (longer crop side, px) of the coarse-to-fine stages")
+    sizes: list[int] = cfg_field([96, 128], "render sizes (longer crop side, px) of the coarse-to-fine stages (at 64 px "
+                                            "quick-profile Gaussians render too large and bias the depth)")
     iterations: list[int] = cfg_field([40, 25], "maximum Adam steps per stage")
     lr_rotation: float = cfg_field(0.02, "Adam learning rate of the rotation increment (radians)")
     lr_translation: float = cfg_field(0.01, "Adam learning rate of the translation increment (object diameters)")

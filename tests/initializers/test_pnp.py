@@ -107,7 +107,7 @@ def test_select_keeps_the_hypothesis_whose_silhouette_fits(toy_record) -> None:
     T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
     T_wrong[0, 3] += 0.03  # another viewpoint, off to the side: confident but wrong PnP
     for select, expect in ((False, "pnp"), (True, "retrieval")):
-        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select))
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select, fit_translation=False))
         init.attach(toy_record)
         init.source = _wrong_source(toy_record, K, T_wrong)
         res = init.initialize(img, K, mask)
@@ -134,6 +134,60 @@ def test_silhouette_scorer(toy_record) -> None:
     behind[2, 3] = -1.0
     assert scorer.iou(T, K, mask) > 0.85 > scorer.iou(shifted, K, mask)
     assert scorer.iou(behind, K, mask) == 0.0
+
+
+def _moved(T, depth_scale, dx):
+    """``T`` with the object pushed along its viewing ray by ``depth_scale`` and shifted by ``dx`` metres."""
+    out = T.copy()
+    out[:3, 3] = T[:3, 3] * depth_scale + np.array([dx, 0.0, 0.0])
+    return out
+
+
+@pytest.mark.parametrize("depth_scale, dx", [(0.85, 0.01), (1.15, -0.008)])
+def test_fit_translation_recovers_depth_and_offset(toy_record, depth_scale, dx) -> None:
+    from pgpose.initializers.verify import SilhouetteScorer
+
+    img, mask, K, T = query_view(toy_record, 4, 20.0)
+    scorer = SilhouetteScorer(128)
+    scorer.attach(toy_record.gaussians)
+    centre = np.asarray(toy_record.meta.box3d).mean(0)
+    start = _moved(T, depth_scale, dx)
+    fitted, before, after = scorer.fit_translation(start, K, mask, centre)
+    np.testing.assert_array_equal(fitted[:3, :3], start[:3, :3])  # the rotation is kept
+    err0 = np.linalg.norm(start[:3, 3] - T[:3, 3])
+    assert np.linalg.norm(fitted[:3, 3] - T[:3, 3]) < 0.2 * err0
+    assert after > before and after > 0.85
+
+
+def test_fit_translation_keeps_the_pose_when_nothing_improves(toy_record) -> None:
+    from pgpose.initializers.verify import SilhouetteScorer
+
+    img, mask, K, T = query_view(toy_record, 4, 20.0)
+    scorer = SilhouetteScorer(64)
+    scorer.attach(toy_record.gaussians)
+    behind = T.copy()
+    behind[2, 3] = -1.0
+    fitted, before, after = scorer.fit_translation(behind, K, mask, np.zeros(3))
+    np.testing.assert_array_equal(fitted, behind)
+    assert before == after == 0.0
+
+
+def test_pnp_fits_the_translation_of_a_too_close_solution(toy_record) -> None:
+    img, mask, K, T = query_view(toy_record, 5, 0.0)
+    close = _moved(T, 0.85, 0.0)  # what regressed coordinates shrunk towards the centre give
+    for fit in (False, True):
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, fit_translation=fit))
+        init.attach(toy_record)
+        init.source = _wrong_source(toy_record, K, close)
+        res = init.initialize(img, K, mask)
+        err = np.linalg.norm(res.T_cam_obj[:3, 3] - T[:3, 3])
+        if fit:
+            fit_info = res.info["translation_fit"]
+            assert fit_info["iou_after"] > fit_info["iou_before"]
+            assert err < 0.2 * np.linalg.norm(close[:3, 3] - T[:3, 3])
+        else:
+            assert "translation_fit" not in res.info
+            np.testing.assert_allclose(res.T_cam_obj[:3, 3], close[:3, 3], atol=1e-4)
 
 
 def test_edge_agreement_prefers_the_true_pose(toy_record) -> None:
