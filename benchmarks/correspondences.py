@@ -3,7 +3,8 @@
 For synthetic objects (test sequences lit differently from the reference, photo backgrounds,
 occluders) it builds records (``--profile``, ``--store``), then for every test frame solves
 PnP-RANSAC + LM from each correspondence source and reports ADD(S)@0.1d (ADD-S for symmetric
-objects), median inliers, training and inference time, the learned mask IoU against the dataset
+objects; ``learned+fit`` is the learned PnP pose with the ``pnp`` initialiser's translation fit to
+the dataset mask's silhouette), median inliers, training and inference time, the learned mask IoU against the dataset
 masks, and localisation success (bbox IoU >= 0.5 against the projected-box bbox) on the full
 camera frames.
 
@@ -219,7 +220,13 @@ def main() -> None:
                 sources[name] = classical_source(name, record, obj)
         mp = model_path(obj.path)
         pts = np.asarray(trimesh.load(mp, process=False).vertices if mp is not None else record.points.points, np.float64)
-        res = {n: {"ok": [], "inl": [], "sec": []} for n in sources}
+        fit = None
+        if "learned" in sources:  # the pnp initialiser's translation fit on top of the learned PnP pose
+            from pgpose.initializers.verify import SilhouetteScorer
+            fit = SilhouetteScorer(128)
+            fit.attach(record.gaussians)
+            centre = np.asarray(obj.box3d, np.float64).mean(0)
+        res = {n: {"ok": [], "inl": [], "sec": []} for n in [*sources, *(["learned+fit"] if fit else [])]}
         ious, loc = [], []
         frames = [f for s in obj.tests for f in s.frames]
         frames = [frames[i] for i in np.unique(np.linspace(0, len(frames) - 1, args.frames).round().astype(int))]
@@ -233,6 +240,13 @@ def main() -> None:
                 ok = T is not None and bool(pose_errors(T, f.T_cam_obj, pts, f.K, obj.diameter, obj.symmetric)["adds_0.1d"])
                 res[n]["ok"].append(ok)
                 res[n]["inl"].append(inl)
+                if n == "learned" and fit is not None:
+                    if T is not None:
+                        T = fit.fit_translation(T, f.K, msk, centre)[0]
+                    res["learned+fit"]["sec"].append(time.perf_counter() - t0)
+                    res["learned+fit"]["ok"].append(T is not None and bool(
+                        pose_errors(T, f.T_cam_obj, pts, f.K, obj.diameter, obj.symmetric)["adds_0.1d"]))
+                    res["learned+fit"]["inl"].append(inl)
             pm, _ = seg.segment(img)
             ious.append(float((pm & msk).sum() / max((pm | msk).sum(), 1)))
             full = f.full_image()
@@ -251,7 +265,7 @@ def main() -> None:
         rows.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "stats"}), flush=True)
 
-    names = list(sources)
+    names = [*sources, *(["learned+fit"] if "learned" in sources else [])]
     head = f"{'object':10s}" + "".join(f" | {n + ' ADD(S)':>13s} {'inl':>5s} {'s/crop':>6s}" for n in names)
     head += f" | {'train s':>7s} {'mIoU':>5s} {'loc':>5s}"
     print("\n" + head + "\n" + "-" * len(head))
