@@ -3,10 +3,10 @@
 For synthetic objects (test sequences lit differently from the reference, photo backgrounds,
 occluders) it builds records (``--profile``, ``--store``), then for every test frame solves
 PnP-RANSAC + LM from each correspondence source and reports ADD(S)@0.1d (ADD-S for symmetric
-objects; ``learned+fit`` is the learned PnP pose with the ``pnp`` initialiser's translation fit to
-the dataset mask's silhouette), median inliers, training and inference time, the learned mask IoU against the dataset
-masks, and localisation success (bbox IoU >= 0.5 against the projected-box bbox) on the full
-camera frames.
+objects; ``learned+fit`` is the learned PnP pose with the ``pnp`` initialiser's translation fit
+to the dataset mask's silhouette), median inliers, training and inference time, the learned
+mask IoU against the dataset masks, and localisation success (bbox IoU >= 0.5 against the
+projected-box bbox) on the full camera frames.
 
 Classical sources: ``pgpose.correspondences.classical`` when it is registered, else reference
 frames' SIFT/AKAZE keypoints lifted to 3D through the record's planar depth renders.

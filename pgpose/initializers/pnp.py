@@ -5,6 +5,12 @@ The correspondence source is pluggable (``features``: ``learned`` by default, or
 the record has no trained network), or PnP finds fewer than ``min_inliers`` inliers, the pose
 comes from the ``retrieval`` initialiser and :attr:`InitResult.fallback` says why.
 
+With ``fit_translation`` (and a query mask), the PnP pose's translation is then moved until its
+rendered silhouette's centroid and area match the mask's
+(:meth:`~pgpose.initializers.verify.SilhouetteScorer.fit_translation`): coordinates regressed
+by a network shrink towards the object's centre where it is unsure, which puts the PnP pose too
+close while its rotation is still good.
+
 With ``select`` (and a query mask), the retrieval pose is computed as well and the two
 hypotheses are verified by rendering: the one whose silhouette overlaps the query mask better
 is returned (``info["selected"]`` records both scores). Learned correspondences of objects
