@@ -97,9 +97,7 @@ class PnPInitializer:
             self.retrieval.attach(record)
         if self.scorer is not None:
             self.scorer.attach(record.gaussians)
-        box = record.meta.box3d
-        self.center = (np.asarray(box, np.float64).mean(axis=0) if box is not None
-                       else record.gaussians.means.detach().double().mean(0).numpy())
+        self.center = record.center
         self.flips = []
         if self.cfg.flip_hypotheses:
             cloud = record.points
@@ -136,7 +134,8 @@ class PnPInitializer:
                 matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
                 res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
-                res = self._with_flips(self._select(self._fit(res, K, mask), image, K, mask))
+                res, iou = self._fit(res, K, mask)
+                res = self._with_flips(self._select(res, image, K, mask, iou))
                 res.seconds = time.perf_counter() - t0
                 return res
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
@@ -150,14 +149,15 @@ class PnPInitializer:
         res.seconds = time.perf_counter() - t0
         return res
 
-    def _fit(self, res: InitResult, K: np.ndarray, mask: np.ndarray | None) -> InitResult:
-        """The PnP pose with its translation fitted to the mask's silhouette (``fit_translation``)."""
+    def _fit(self, res: InitResult, K: np.ndarray, mask: np.ndarray | None) -> tuple[InitResult, float | None]:
+        """The PnP pose with its translation fitted to the mask's silhouette (``fit_translation``),
+        and that pose's silhouette IoU (None when no fit ran)."""
         if not self.cfg.fit_translation or self.scorer is None or mask is None or not mask.any():
-            return res
+            return res, None
         T, before, after = self.scorer.fit_translation(res.T_cam_obj, K, mask, self.center)
         res.info = {**res.info, "translation_fit": {"iou_before": round(before, 4), "iou_after": round(after, 4)}}
         res.T_cam_obj = T
-        return res
+        return res, after
 
     def _with_flips(self, res: InitResult) -> InitResult:
         """Add ``T @ S`` for each near-symmetry ``S`` to the alternatives (``flip_hypotheses``)."""
@@ -166,14 +166,16 @@ class PnPInitializer:
                                                      for i, S in enumerate(self.flips))]
         return res
 
-    def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None) -> InitResult:
-        """The PnP pose, or the retrieval pose when its silhouette fits the query mask better."""
+    def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None,
+                iou_pnp: float | None = None) -> InitResult:
+        """The PnP pose, or the retrieval pose when its silhouette fits the query mask better
+        (``iou_pnp``: the PnP pose's IoU when already known)."""
         if not self.cfg.select or self.scorer is None or self.retrieval is None or mask is None or not mask.any():
             return pnp
         ret = self.retrieval.initialize(image, K, mask)
         if ret.T_cam_obj is None:
             return pnp
-        iou_p = self.scorer.iou(pnp.T_cam_obj, K, mask)
+        iou_p = self.scorer.iou(pnp.T_cam_obj, K, mask) if iou_pnp is None else iou_pnp
         iou_r = self.scorer.iou(ret.T_cam_obj, K, mask)
         chosen, other = (ret, pnp) if iou_r > iou_p + self.cfg.select_margin else (pnp, ret)
         if self.cfg.keep_alternative:

@@ -93,6 +93,7 @@ class SilhouetteScorer:
         T = np.array(T_cam_obj, np.float64)
         center = np.asarray(center, np.float64)
         best_T, best_iou, first = T.copy(), -1.0, 0.0
+        Ks, _ = fit_longer_side(K, *mask.shape, self.size)
         for it in range(iterations + 1):
             out, small = self._render(T, K, mask)
             if out is None:
@@ -105,7 +106,6 @@ class SilhouetteScorer:
                 best_T, best_iou = T.copy(), iou
             if it == iterations or alpha.sum() < 4 or small.sum() < 4:
                 break
-            Ks, _ = fit_longer_side(K, *mask.shape, self.size)
             ys, xs = np.nonzero(alpha)
             ym, xm = np.nonzero(small)
             c = T[:3, :3] @ center + T[:3, 3]

@@ -329,6 +329,13 @@ class ObjectRecord:
         return read_gaussians_ply(self.path / GAUSSIANS_FILE)
 
     @cached_property
+    def center(self) -> np.ndarray:
+        """(3,) float64 object-frame centre: the middle of the object box, else the Gaussians' mean."""
+        if self.meta.box3d is not None:
+            return np.asarray(self.meta.box3d, np.float64).mean(axis=0)
+        return self.gaussians.means.detach().double().mean(0).numpy()
+
+    @cached_property
     def points(self) -> PointCloud | None:
         """The point cloud of ``points.ply``, or None when the record has none."""
         f = self.path / POINTS_FILE

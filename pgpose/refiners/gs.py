@@ -99,9 +99,7 @@ class GSRefiner:
 
     def attach(self, record: Any) -> None:
         """Keep the record's Gaussians (opaque enough ones), its box centre and diameter."""
-        meta = record.meta
-        center = np.asarray(meta.box3d).mean(axis=0) if meta.box3d is not None else None
-        self.attach_gaussians(record.gaussians, float(meta.diameter), center)
+        self.attach_gaussians(record.gaussians, float(record.meta.diameter), record.center)
 
     def attach_gaussians(self, gaussians: Any, diameter: float, center: np.ndarray | None = None) -> None:
         """Use ``gaussians`` (a :class:`GaussianModel`) directly; ``center`` defaults to their mean."""

@@ -46,7 +46,7 @@ class PGSConfig(VanillaConfig):
     planar_train_size: int = cfg_field(
         0, "training resolution of plane detection and the planar rounds, longer side in pixels (0: train_size); "
         "256 lowers the depth error (flattened Gaussians on texture-free faces are placed only to about a pixel) "
-        "but the Gaussians then render too fat at the pose stage's 64-128 px and poses get worse (see README)")
+        "but the Gaussians then render too fat at the pose stage's smaller render sizes and poses get worse (see README)")
     rounds: int = cfg_field(2, "maximum rounds of plane detection + planar optimisation")
     photo_weight: float = cfg_field(1.0, "lambda_photo: weight of the photometric + silhouette loss")
     normal_weight: float = cfg_field(0.02, "lambda_norm: weight of the depth-normal vs Gaussian-normal loss")

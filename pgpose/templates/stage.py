@@ -67,7 +67,6 @@ def load_templates(record: Any, cfg: TemplatesConfig | None = None) -> TemplateS
         return TemplateSet.from_arrays(cached, str(path))
     meta = record.meta
     g = record.gaussians
-    center = np.asarray(meta.box3d).mean(axis=0) if meta.box3d is not None else g.means.detach().numpy().mean(axis=0)
-    tpl = render_templates(g, center, FALLBACK_DISTANCE * meta.diameter * cfg.distance_scale, meta.diameter, cfg)
+    tpl = render_templates(g, record.center, FALLBACK_DISTANCE * meta.diameter * cfg.distance_scale, meta.diameter, cfg)
     save_cached(path, tpl.to_arrays())
     return tpl
