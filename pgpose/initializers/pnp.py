@@ -11,11 +11,19 @@ rendered silhouette's centroid and area match the mask's
 by a network shrink towards the object's centre where it is unsure, which puts the PnP pose too
 close while its rotation is still good.
 
-With ``select`` (and a query mask), the retrieval pose is computed as well and the two
-hypotheses are verified by rendering: the one whose silhouette overlaps the query mask better
-is returned (``info["selected"]`` records both scores). Learned correspondences of objects
-that look alike from several sides (a wedge, a mug without its handle in view) give confident
-wrong poses that the silhouette exposes.
+With ``select`` (and a query mask), the retrieval pose is computed as well and the two are
+compared by rendering: the one whose silhouette overlaps the query mask better is preferred
+(``info["selected"]`` records both scores). Learned correspondences of objects that look alike
+from several sides (a wedge, a mug without its handle in view) give confident wrong poses that
+the silhouette exposes.
+
+The silhouette cannot tell a pose from its near-symmetric turns (a carton end over end), but
+the correspondences can. So the hypotheses (the preferred pose, the other one, and, with
+``flip_hypotheses``, the preferred pose turned by each near-symmetry of the shape) are ranked
+by the share of correspondences they reproject within ``rank_threshold_px``
+(:mod:`pgpose.initializers.agreement`); the best is returned, the next ``hypotheses - 1`` go
+along as its ``alternatives`` for the pipeline to refine, and ``info["hypotheses"]`` lists
+every score.
 """
 
 from __future__ import annotations
@@ -28,7 +36,8 @@ import numpy as np
 
 from pgpose import registry
 from pgpose.config import cfg_field
-from pgpose.errors import PgposeError
+from pgpose.errors import ConfigError, PgposeError
+from pgpose.initializers.agreement import rank_by_agreement
 from pgpose.initializers.base import InitResult, check_query
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
 from pgpose.initializers.solve import solve_pnp
@@ -50,22 +59,35 @@ class PnPConfig:
     fallback: bool = cfg_field(True, "fall back to retrieval when PnP fails")
     retrieval: RetrievalConfig = cfg_field(RetrievalConfig(), "settings of the retrieval fallback")
     seed: int = cfg_field(0, "RANSAC seed")
-    select: bool = cfg_field(True, "also run retrieval and keep the hypothesis whose render overlaps the query mask best")
+    select: bool = cfg_field(True, "also run retrieval and prefer the hypothesis whose render overlaps the query mask best")
     select_size: int = cfg_field(128, "longer side (px) at which the hypotheses' silhouettes are compared (at 64 px "
                                       "quick-profile Gaussians render about 6 % too large in area)")
     fit_translation: bool = cfg_field(True, "move the PnP pose's translation so its silhouette's centroid and area match "
                                             "the query mask (PnP on regressed coordinates puts the object too close); "
                                             "kept only where the silhouette IoU improves")
-    select_margin: float = cfg_field(0.0, "retrieval replaces the PnP pose only when its silhouette IoU is higher by this")
-    keep_alternative: bool = cfg_field(False, "hand the other hypothesis on: the pipeline refines both and keeps the better "
-                                               "(PosePipeline.hypothesis_tolerance; by loss alone it gave refined 53.3 -> "
-                                               "55.0 % on the 4-object benchmark, at twice the refine time)")
-    flip_hypotheses: bool = cfg_field(False, "also hand on the pose turned by each near-symmetry of the shape (found from "
-                                              "points.ply, else the Gaussians' centres); the pipeline refines every hypothesis and ranks them by edge "
-                                              "agreement (box 50.0 -> 66.7 %, wedge 44.8 -> 51.7 %; 3-4x the refine time)")
+    select_margin: float = cfg_field(0.0, "retrieval is preferred to the PnP pose only when its silhouette IoU is higher by this")
+    hypotheses: int = cfg_field(2, "initial poses handed on (best first; the pipeline refines each and keeps the "
+                                   "best): the PnP and retrieval poses and the preferred one's near-symmetric turns, "
+                                   "ranked by how many correspondences they reproject within rank_threshold_px "
+                                   "(1: the best only, 55.8 % refined on the ablation objects, 51.7 % held-out; "
+                                   "2: 60.8 / 52.5 %; before the ranking 54.2 / 41.7 %)")
+    rank: bool = cfg_field(True, "rank the hypotheses by their agreement with the correspondences (False: the "
+                                 "silhouette's preference stands and the others follow in order)")
+    rank_threshold_px: float = cfg_field(6.0, "reprojection error (px of the working crop) under which a pose explains a "
+                                              "correspondence when ranking the hypotheses (4 / 6 / 10 px gave 60.8 % refined "
+                                              "on the ablation objects, held-out 51.7 / 52.5 / 54.2 %)")
+    flip_hypotheses: bool = cfg_field(True, "the preferred pose turned by each near-symmetry of the shape (found from "
+                                             "points.ply, else the Gaussians' centres) joins the ranked hypotheses")
     flip_max_chamfer: float = cfg_field(0.05, "a near-symmetry maps the point cloud onto itself within this mean distance "
                                               "(fraction of the diameter)")
     flip_max: int = cfg_field(3, "at most this many near-symmetries")
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` for values that cannot work."""
+        if self.hypotheses < 1:
+            raise ConfigError(f"initializer 'pnp': hypotheses must be >= 1, got {self.hypotheses}")
+        if self.rank_threshold_px <= 0:
+            raise ConfigError(f"initializer 'pnp': rank_threshold_px must be > 0, got {self.rank_threshold_px}")
 
 
 @registry.register("initializer", "pnp", config=PnPConfig)
@@ -76,6 +98,7 @@ class PnPInitializer:
 
     def __init__(self, cfg: PnPConfig | None = None) -> None:
         self.cfg = cfg or PnPConfig()
+        self.cfg.check()
         self.source: Any = None
         self.source_error: str | None = None
         self.retrieval = RetrievalInitializer(self.cfg.retrieval) if (self.cfg.fallback or self.cfg.select) else None
@@ -114,12 +137,15 @@ class PnPInitializer:
             mask: (H, W) bool object mask, when known (restricts keypoints; needed by retrieval).
 
         Returns:
-            The PnP pose with its inlier count and reprojection error, or the retrieval pose
-            with ``fallback`` set.
+            The best-ranked hypothesis (the PnP pose with its inlier count and reprojection
+            error, the retrieval pose with ``fallback`` set when PnP failed, or a near-symmetric
+            turn of either), the next ``hypotheses - 1`` in ``alternatives``, and every
+            hypothesis's agreement in ``info["hypotheses"]``.
         """
         t0 = time.perf_counter()
         image, K, mask = check_query(image, K, mask, "initializer 'pnp'")
         info: dict[str, Any] = {"features": self.cfg.features}
+        corr = None
         if self.source is None:
             reason = self.source_error or "initializer 'pnp': attach(record) was not called"
         else:
@@ -135,7 +161,8 @@ class PnPInitializer:
                 res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
                 res, iou = self._fit(res, K, mask)
-                res = self._with_flips(self._select(res, image, K, mask, iou))
+                pool = self._select(res, image, K, mask, iou)
+                res = self._ranked(pool, corr, K)
                 res.seconds = time.perf_counter() - t0
                 return res
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
@@ -143,9 +170,10 @@ class PnPInitializer:
             info["inliers"] = n_in
         if self.retrieval is None or not self.cfg.fallback:
             return InitResult(None, self.name, status=f"pnp failed: {reason}", seconds=time.perf_counter() - t0, info=info)
-        res = self._with_flips(self.retrieval.initialize(image, K, mask))
+        ret = self.retrieval.initialize(image, K, mask)
+        ret.info = {**info, **ret.info}
+        res = self._ranked([ret], corr, K) if ret.T_cam_obj is not None else ret
         res.fallback = reason
-        res.info = {**info, **res.info}
         res.seconds = time.perf_counter() - t0
         return res
 
@@ -159,28 +187,38 @@ class PnPInitializer:
         res.T_cam_obj = T
         return res, after
 
-    def _with_flips(self, res: InitResult) -> InitResult:
-        """Add ``T @ S`` for each near-symmetry ``S`` to the alternatives (``flip_hypotheses``)."""
-        if self.flips and res.T_cam_obj is not None:
-            res.alternatives = [*res.alternatives, *(InitResult(res.T_cam_obj @ S, f"{res.name}+flip{i}")
-                                                     for i, S in enumerate(self.flips))]
-        return res
+    def _ranked(self, pool: list[InitResult], corr: Any, K: np.ndarray) -> InitResult:
+        """The best of ``pool`` plus its preferred pose's near-symmetric turns, ranked by
+        :func:`~pgpose.initializers.agreement.correspondence_agreement` (ties, and every pose
+        when there are no correspondences, keep the pool's order); the next ``hypotheses - 1``
+        become its ``alternatives``."""
+        first = pool[0]
+        pool = [*pool, *(InitResult(first.T_cam_obj @ S, f"{first.name}+flip{i}") for i, S in enumerate(self.flips))]
+        if self.cfg.rank and corr is not None and len(corr) > 0:
+            order, scores = rank_by_agreement([p.T_cam_obj for p in pool], K, corr.pts2d, corr.pts3d, corr.weights,
+                                              self.cfg.rank_threshold_px)
+        else:
+            order, scores = list(range(len(pool))), [None] * len(pool)
+        best = pool[order[0]]
+        best.alternatives = [pool[i] for i in order[1:self.cfg.hypotheses]]
+        ranking = [{"pose": p.name, "agreement": None if a is None else round(a, 4)} for p, a in zip(pool, scores)]
+        best.info = {**first.info, **best.info, "hypotheses": [ranking[i] for i in order]}
+        return best
 
     def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None,
-                iou_pnp: float | None = None) -> InitResult:
-        """The PnP pose, or the retrieval pose when its silhouette fits the query mask better
-        (``iou_pnp``: the PnP pose's IoU when already known)."""
+                iou_pnp: float | None = None) -> list[InitResult]:
+        """``[PnP pose, retrieval pose]``, or the other way round when the retrieval pose's
+        silhouette fits the query mask better (``iou_pnp``: the PnP pose's IoU when already
+        known); just ``[PnP pose]`` without ``select``, a mask or a retrieval pose."""
         if not self.cfg.select or self.scorer is None or self.retrieval is None or mask is None or not mask.any():
-            return pnp
+            return [pnp]
         ret = self.retrieval.initialize(image, K, mask)
         if ret.T_cam_obj is None:
-            return pnp
+            return [pnp]
         iou_p = self.scorer.iou(pnp.T_cam_obj, K, mask) if iou_pnp is None else iou_pnp
         iou_r = self.scorer.iou(ret.T_cam_obj, K, mask)
         chosen, other = (ret, pnp) if iou_r > iou_p + self.cfg.select_margin else (pnp, ret)
-        if self.cfg.keep_alternative:
-            chosen.alternatives = [other]
         chosen.info = {**pnp.info, **ret.info, **chosen.info,
                        "selected": {"pose": chosen.name, "pnp_iou": round(iou_p, 4), "retrieval_iou": round(iou_r, 4),
                                     "pnp_inliers": pnp.inliers}}
-        return chosen
+        return [chosen, other]

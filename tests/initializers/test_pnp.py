@@ -107,7 +107,7 @@ def test_select_keeps_the_hypothesis_whose_silhouette_fits(toy_record) -> None:
     T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
     T_wrong[0, 3] += 0.03  # another viewpoint, off to the side: confident but wrong PnP
     for select, expect in ((False, "pnp"), (True, "retrieval")):
-        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select, fit_translation=False))
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select, fit_translation=False, rank=False))
         init.attach(toy_record)
         init.source = _wrong_source(toy_record, K, T_wrong)
         res = init.initialize(img, K, mask)
@@ -115,8 +115,31 @@ def test_select_keeps_the_hypothesis_whose_silhouette_fits(toy_record) -> None:
         if select:
             sel = res.info["selected"]
             assert sel["pose"] == "retrieval" and sel["retrieval_iou"] > sel["pnp_iou"] and res.matches is None
+            assert [a.name for a in res.alternatives] == ["pnp"]  # hypotheses=2: the other one goes along
         else:
             np.testing.assert_allclose(res.T_cam_obj[:3, 3], T_wrong[:3, 3], atol=1e-4)
+
+
+def test_ranking_follows_the_correspondences(toy_record) -> None:
+    """With ``rank`` the hypothesis that explains the correspondences comes first, whatever the
+    silhouette prefers; every hypothesis's agreement is reported, best first."""
+    img, mask, K, T = query_view(toy_record, 5, 0.0)
+    T_wrong = T.copy()
+    T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
+    T_wrong[0, 3] += 0.03
+    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, flip_hypotheses=False))
+    init.attach(toy_record)
+    init.source = _wrong_source(toy_record, K, T_wrong)
+    res = init.initialize(img, K, mask)
+    assert res.info["selected"]["pose"] == "retrieval"  # the silhouette prefers retrieval ...
+    assert res.name == "pnp" and [a.name for a in res.alternatives] == ["retrieval"]  # ... the correspondences PnP
+    ranking = res.info["hypotheses"]
+    assert [r["pose"] for r in ranking] == ["pnp", "retrieval"]
+    assert ranking[0]["agreement"] > 0.95 > ranking[1]["agreement"]
+    one = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, hypotheses=1))
+    one.attach(toy_record)
+    one.source = init.source
+    assert one.initialize(img, K, mask).alternatives == []
 
 
 def test_silhouette_scorer(toy_record) -> None:
@@ -212,7 +235,8 @@ def test_flip_hypotheses_are_handed_on(toy_record) -> None:
     from pgpose.initializers.symmetry import near_symmetries
 
     img, mask, K, T = query_view(toy_record, 2, 10.0)
-    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, flip_hypotheses=True, flip_max_chamfer=0.2))
+    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, flip_hypotheses=True, flip_max_chamfer=0.2,
+                                    rank=False, hypotheses=10))
     init.attach(toy_record)
     expected = near_symmetries(toy_record.gaussians.means.double().numpy(), float(toy_record.meta.diameter), 0.2, 3)
     assert len(init.flips) == len(expected) >= 1
@@ -221,3 +245,4 @@ def test_flip_hypotheses_are_handed_on(toy_record) -> None:
     assert len(flips) == len(init.flips)
     for a, S in zip(flips, init.flips):
         np.testing.assert_allclose(a.T_cam_obj, res.T_cam_obj @ S)
+    assert [h["agreement"] for h in res.info["hypotheses"]] == [None] * (len(res.alternatives) + 1)
