@@ -194,8 +194,9 @@ def _print_row(row: dict[str, Any]) -> None:
     init, ref = row.get("initializer", {}), row.get("refiner", {})
     t = np.asarray(row["T_cam_obj"])[:3, 3]
     fb = f" (fallback: {init['fallback']})" if init.get("fallback") else ""
+    won = f" from={ref['from']}" if ref.get("from") and len(ref.get("hypotheses") or ()) > 1 else ""
     typer.echo(f"{row['image']}: {row['status']} t=[{t[0]:.3f} {t[1]:.3f} {t[2]:.3f}] m  init={init.get('name')} "
-               f"inliers={init.get('inliers')}{fb}  refine={ref.get('name')} loss={ref.get('final_loss')} "
+               f"inliers={init.get('inliers')}{fb}  refine={ref.get('name')}{won} loss={ref.get('final_loss')} "
                f"iters={ref.get('iterations')}  {row['timings'].get('total', 0):.2f}s")
 
 

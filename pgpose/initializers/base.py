@@ -29,7 +29,8 @@ class InitResult:
         score: the initialiser's confidence (inlier ratio for PnP, similarity for retrieval).
         seconds: wall time of the call.
         status: ``"ok"`` or the reason no pose was found.
-        info: extra numbers (correspondence counts, template index, in-plane angle, ...).
+        info: extra numbers (correspondence counts, template index, in-plane angle, ...);
+            ``hypotheses``, the ranked hypotheses with their agreement, is also in :meth:`summary`.
         matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the PnP inliers, for refiners
             that keep the pose consistent with them; None for retrieval.
         alternatives: other hypotheses the initialiser considered and ranked lower; the pipeline
@@ -59,6 +60,7 @@ class InitResult:
             "score": round(float(self.score), 4),
             "seconds": round(float(self.seconds), 4),
             "status": self.status,
+            **({"hypotheses": self.info["hypotheses"]} if "hypotheses" in self.info else {}),
         }
 
 

@@ -188,12 +188,17 @@ class PnPInitializer:
         return res, after
 
     def _ranked(self, pool: list[InitResult], corr: Any, K: np.ndarray) -> InitResult:
-        """The best of ``pool`` plus its preferred pose's near-symmetric turns, ranked by
+        """The best of ``pool``, its preferred pose's near-symmetric turns and the alternatives its
+        members came with (the retrieval runner-ups), ranked by
         :func:`~pgpose.initializers.agreement.correspondence_agreement` (ties, and every pose
         when there are no correspondences, keep the pool's order); the next ``hypotheses - 1``
         become its ``alternatives``."""
         first = pool[0]
-        pool = [*pool, *(InitResult(first.T_cam_obj @ S, f"{first.name}+flip{i}") for i, S in enumerate(self.flips))]
+        runners_up = [a for p in pool for a in p.alternatives if a.T_cam_obj is not None]  # e.g. retrieval.alternatives
+        pool = [*pool, *(InitResult(first.T_cam_obj @ S, f"{first.name}+flip{i}") for i, S in enumerate(self.flips)),
+                *runners_up]
+        for p in pool:
+            p.alternatives = []
         if self.cfg.rank and corr is not None and len(corr) > 0:
             order, scores = rank_by_agreement([p.T_cam_obj for p in pool], K, corr.pts2d, corr.pts3d, corr.weights,
                                               self.cfg.rank_threshold_px)

@@ -33,6 +33,8 @@ class RetrievalConfig:
     angle_step_deg: float = cfg_field(10.0, "step of the coarse in-plane rotation search (degrees)")
     fine_step_deg: float = cfg_field(2.0, "step of the fine search around the best coarse angles (degrees)")
     candidates: int = cfg_field(4, "best (template, angle) pairs refined by the fine search")
+    alternatives: int = cfg_field(0, "runner-up matches (of those candidates, best first) returned as alternative "
+                                     "hypotheses; the pnp initialiser ranks them with the others")
     mask_weight: float = cfg_field(0.5, "weight of the mask similarity against the edge similarity")
     gray_weight: float = cfg_field(1.0, "weight of the normalised grey-level similarity against the edge similarity")
     radius_percentile: float = cfg_field(98.0, "percentile of mask-pixel distances used as the view's radius")
@@ -107,22 +109,26 @@ class RetrievalInitializer:
         coarse = np.deg2rad(np.arange(0.0, 360.0, max(self.cfg.angle_step_deg, 0.1)))
         s = self._scores(gray, mask, frame, coarse)
         order = np.argsort(-s, axis=None)[: max(1, self.cfg.candidates)]
-        best = (-np.inf, 0.0, 0)
         step = np.deg2rad(self.cfg.angle_step_deg)
         fine_step = np.deg2rad(max(self.cfg.fine_step_deg, 0.01))
+        found: list[tuple[float, float, int]] = []  # (score, angle, template) per coarse candidate
         for flat in order:
             ai, ti = np.unravel_index(flat, s.shape)
             offs = np.arange(-step / 2, step / 2 + 1e-9, fine_step)
             fine = coarse[ai] + offs
             fs = self._scores(gray, mask, frame, fine)[:, ti]
             j = int(np.argmax(fs))
-            if fs[j] > best[0]:
-                best = (float(fs[j]), float(fine[j]), int(ti))
-        score, angle, ti = best
-        T = self.pose_from_match(ti, angle, frame, K)
-        tindex = int(self._index[ti])
-        return InitResult(T, self.name, score=score / (1.0 + self.cfg.mask_weight + self.cfg.gray_weight), seconds=time.perf_counter() - t0,
-                          info={"template": tindex, "inplane_deg": float(np.rad2deg(angle) % 360.0)})
+            found.append((float(fs[j]), float(fine[j]), int(ti)))
+        found.sort(key=lambda f: -f[0])  # stable: ties keep the coarse ranking
+        norm = 1.0 + self.cfg.mask_weight + self.cfg.gray_weight
+        results = [InitResult(self.pose_from_match(ti, angle, frame, K), self.name if k == 0 else f"{self.name}#{k + 1}",
+                              score=score / norm, info={"template": int(self._index[ti]),
+                                                        "inplane_deg": float(np.rad2deg(angle) % 360.0)})
+                   for k, (score, angle, ti) in enumerate(found[: 1 + max(0, self.cfg.alternatives)])]
+        best = results[0]
+        best.alternatives = results[1:]
+        best.seconds = time.perf_counter() - t0
+        return best
 
     def pose_from_match(self, ti: int, angle: float, frame: MaskFrame, K: np.ndarray) -> np.ndarray:
         """``T_cam_obj`` in the query camera given the matched template and in-plane angle.

@@ -27,7 +27,9 @@ class RefineResult:
         iterations: optimisation steps taken over all resolutions.
         seconds: wall time.
         status: ``"ok"`` or why the pose was returned unchanged.
-        info: per-term losses and per-stage iteration counts.
+        info: per-term losses and per-stage iteration counts; when the pipeline refined several
+            hypotheses, ``from`` (the winner's initial hypothesis) and ``hypotheses`` (each one's
+            loss and edge agreement), which :meth:`summary` reports too.
     """
 
     T_cam_obj: np.ndarray
@@ -44,8 +46,12 @@ class RefineResult:
         def num(x: float) -> float | None:
             return None if not np.isfinite(x) else round(float(x), 6)
 
-        return {"name": self.name, "final_loss": num(self.loss), "initial_loss": num(self.initial_loss),
-                "iterations": int(self.iterations), "seconds": round(float(self.seconds), 4), "status": self.status}
+        out = {"name": self.name, "final_loss": num(self.loss), "initial_loss": num(self.initial_loss),
+               "iterations": int(self.iterations), "seconds": round(float(self.seconds), 4), "status": self.status}
+        for key in ("from", "hypotheses"):  # set by PosePipeline when it refined several hypotheses
+            if key in self.info:
+                out[key] = self.info[key]
+        return out
 
 
 def accepts_matches(refiner: Any) -> bool:

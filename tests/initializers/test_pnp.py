@@ -136,6 +136,7 @@ def test_ranking_follows_the_correspondences(toy_record) -> None:
     ranking = res.info["hypotheses"]
     assert [r["pose"] for r in ranking] == ["pnp", "retrieval"]
     assert ranking[0]["agreement"] > 0.95 > ranking[1]["agreement"]
+    assert res.summary()["hypotheses"] == ranking
     one = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, hypotheses=1))
     one.attach(toy_record)
     one.source = init.source

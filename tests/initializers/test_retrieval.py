@@ -34,3 +34,25 @@ def test_retrieval_needs_a_mask(toy_record, retrieval) -> None:
     assert "mask" in retrieval.initialize(img, K, None).status
     res = retrieval.initialize(img, K, np.zeros_like(mask))
     assert res.T_cam_obj is None and "empty" in res.status
+
+
+def test_runner_up_matches_come_as_alternatives(toy_record, retrieval) -> None:
+    img, mask, K, _ = query_view(toy_record, 10, 40.0)
+    more = registry.build("initializer", "retrieval", alternatives=2)
+    more.attach(toy_record)
+    best, res = retrieval.initialize(img, K, mask), more.initialize(img, K, mask)
+    assert best.alternatives == [] and [a.name for a in res.alternatives] == ["retrieval#2", "retrieval#3"]
+    np.testing.assert_allclose(res.T_cam_obj, best.T_cam_obj)  # the best match does not change
+    scores = [res.score] + [a.score for a in res.alternatives]
+    assert scores == sorted(scores, reverse=True)
+
+
+def test_pnp_ranks_the_retrieval_runner_ups_too(toy_record) -> None:
+    init = registry.build("initializer", "pnp", features="sift", min_inliers=10_000, hypotheses=10,
+                          retrieval={"alternatives": 2}, flip_hypotheses=False)
+    init.attach(toy_record)
+    img, mask, K, _ = query_view(toy_record, 10, 40.0)
+    res = init.initialize(img, K, mask)  # PnP fails: retrieval and its runner-ups are ranked
+    names = {res.name, *(a.name for a in res.alternatives)}
+    assert names == {"retrieval", "retrieval#2", "retrieval#3"} and res.fallback
+    assert len(res.info["hypotheses"]) == 3 and all(a.alternatives == [] for a in res.alternatives)

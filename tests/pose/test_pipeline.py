@@ -98,6 +98,8 @@ def test_alternative_hypotheses_are_refined_and_the_lower_loss_kept(toy_record, 
         assert [h["initializer"] for h in ref.info["hypotheses"]] == ["pnp", "retrieval"]
         assert ref.info["from"] == ("retrieval" if first is bad else "pnp")
         assert np.linalg.norm(ref.T_cam_obj[:3, 3] - T[:3, 3]) < 0.01
+        summary = ref.summary()  # what `pgpose pose --json` and the eval journal report
+        assert summary["from"] == ref.info["from"] and len(summary["hypotheses"]) == 2
 
 
 def test_hypotheses_with_the_same_loss_are_ranked_by_edges(toy_record, frame) -> None:
