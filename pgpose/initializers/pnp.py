@@ -80,7 +80,8 @@ class PnPConfig:
                                              "points.ply, else the Gaussians' centres) joins the ranked hypotheses")
     flip_max_chamfer: float = cfg_field(0.05, "a near-symmetry maps the point cloud onto itself within this mean distance "
                                               "(fraction of the diameter)")
-    flip_max: int = cfg_field(3, "at most this many near-symmetries")
+    flip_max: int = cfg_field(6, "at most this many near-symmetries (they are only ranked, not all refined; 3 -> 6 "
+                                 "gave the mug its 90 and 270 degree turns about the axis: +1 frame on each test set)")
 
     def check(self) -> None:
         """Raise :class:`ConfigError` for values that cannot work."""

@@ -3,8 +3,8 @@
 A low-texture object that looks alike under a rotation (a carton turned 180 degrees about its
 long axis, a wedge about an axis near its length) gives learned correspondences that are
 confidently wrong by that rotation. :func:`near_symmetries` finds such rotations from the
-record's ``points.ply``: rotations by 180 and 90 degrees through the centroid about axes spread
-over the hemisphere are scored by the mean nearest-neighbour distance of the rotated cloud to
+record's ``points.ply``: rotations by 180 degrees (and by +-90) through the centroid about axes
+spread over the hemisphere are scored by the mean nearest-neighbour distance of the rotated cloud to
 itself; the best ones under ``max_chamfer`` are polished by ICP and returned as object-frame
 transforms ``S`` (a pose ``T`` then has the flipped hypothesis ``T @ S``).
 """
@@ -75,7 +75,9 @@ def near_symmetries(points: np.ndarray, diameter: float, max_chamfer: float = 0.
     c = P.mean(0)
     Q = P - c
     tree = cKDTree(Q)
-    rotvecs = np.concatenate([hemisphere_axes(axes) * np.radians(ang) for ang in angles_deg])
+    half = hemisphere_axes(axes)  # a half turn about -a is the half turn about a; other angles need both
+    rotvecs = np.concatenate([h * np.radians(ang) for ang in angles_deg
+                              for h in ((half,) if abs(abs(ang) - 180.0) < 1e-9 else (half, -half))])
     rotations = so3_exp(torch.from_numpy(rotvecs)).numpy()
     scored = [(float(tree.query(Q @ R.T)[0].mean()) / diameter, R) for R in rotations]
     scored.sort(key=lambda x: x[0])

@@ -239,7 +239,8 @@ def test_flip_hypotheses_are_handed_on(toy_record) -> None:
     init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, flip_hypotheses=True, flip_max_chamfer=0.2,
                                     rank=False, hypotheses=10))
     init.attach(toy_record)
-    expected = near_symmetries(toy_record.gaussians.means.double().numpy(), float(toy_record.meta.diameter), 0.2, 3)
+    expected = near_symmetries(toy_record.gaussians.means.double().numpy(), float(toy_record.meta.diameter), 0.2,
+                               init.cfg.flip_max)
     assert len(init.flips) == len(expected) >= 1
     res = init.initialize(img, K, mask)
     flips = [a for a in res.alternatives if "+flip" in a.name]

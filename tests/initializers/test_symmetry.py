@@ -37,6 +37,17 @@ def test_a_box_has_its_three_half_turns(rng) -> None:
     assert sorted(axes) == [0, 1, 2]
 
 
+def test_quarter_turns_are_found_both_ways(rng) -> None:
+    """A square prism, tall along z, turned by +90 and by -90 degrees about z: both are found
+    (axes only span a hemisphere, so the -90 turn needs the negated axes)."""
+    half = np.array([0.04, 0.04, 0.1])
+    pts = _box_surface(half, 6000, rng)
+    syms = near_symmetries(pts, float(2 * np.linalg.norm(half)), max_chamfer=0.03, max_count=6)
+    quarter = [S[:3, :3] for S in syms if abs(_angle(S[:3, :3]) - 90) < 5]
+    signs = sorted(int(np.sign(R[1, 0])) for R in quarter)  # sin of the turn about z
+    assert signs == [-1, 1] and all(abs(R[2, 2]) > 0.99 for R in quarter)
+
+
 def test_an_asymmetric_cloud_has_none(rng) -> None:
     half = np.array([0.03, 0.05, 0.08])
     pts = _box_surface(half, 3000, rng)
