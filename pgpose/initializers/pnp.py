@@ -69,8 +69,8 @@ class PnPConfig:
     hypotheses: int = cfg_field(2, "initial poses handed on (best first; the pipeline refines each and keeps the "
                                    "best): the PnP and retrieval poses and the preferred one's near-symmetric turns, "
                                    "ranked by how many correspondences they reproject within rank_threshold_px "
-                                   "(1: the best only, 55.8 % refined on the ablation objects, 51.7 % held-out; "
-                                   "2: 60.8 / 52.5 %; before the ranking 54.2 / 41.7 %)")
+                                   "(with 3 near-symmetries, refined ADD(S) on the ablation / held-out objects: "
+                                   "1: 55.8 / 51.7 %, 2: 60.8 / 52.5 %, before the ranking 54.2 / 41.7 %)")
     rank: bool = cfg_field(True, "rank the hypotheses by their agreement with the correspondences (False: the "
                                  "silhouette's preference stands and the others follow in order)")
     rank_threshold_px: float = cfg_field(6.0, "reprojection error (px of the working crop) under which a pose explains a "

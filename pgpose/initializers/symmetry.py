@@ -4,8 +4,8 @@ A low-texture object that looks alike under a rotation (a carton turned 180 degr
 long axis, a wedge about an axis near its length) gives learned correspondences that are
 confidently wrong by that rotation. :func:`near_symmetries` finds such rotations from the
 record's ``points.ply``: rotations by 180 degrees (and by +-90) through the centroid about axes
-spread over the hemisphere are scored by the mean nearest-neighbour distance of the rotated cloud to
-itself; the best ones under ``max_chamfer`` are polished by ICP and returned as object-frame
+spread over the hemisphere are scored by the mean nearest-neighbour distance of the rotated
+cloud to itself; the best ones under ``max_chamfer`` are polished by ICP and returned as object-frame
 transforms ``S`` (a pose ``T`` then has the flipped hypothesis ``T @ S``).
 """
 
