@@ -225,7 +225,6 @@ def main() -> None:
             from pgpose.initializers.verify import SilhouetteScorer
             fit = SilhouetteScorer(128)
             fit.attach(record.gaussians)
-            centre = np.asarray(obj.box3d, np.float64).mean(0)
         res = {n: {"ok": [], "inl": [], "sec": []} for n in [*sources, *(["learned+fit"] if fit else [])]}
         ious, loc = [], []
         frames = [f for s in obj.tests for f in s.frames]
@@ -242,7 +241,7 @@ def main() -> None:
                 res[n]["inl"].append(inl)
                 if n == "learned" and fit is not None:
                     if T is not None:
-                        T = fit.fit_translation(T, f.K, msk, centre)[0]
+                        T = fit.fit_translation(T, f.K, msk, record.center)[0]
                     res["learned+fit"]["sec"].append(time.perf_counter() - t0)
                     res["learned+fit"]["ok"].append(T is not None and bool(
                         pose_errors(T, f.T_cam_obj, pts, f.K, obj.diameter, obj.symmetric)["adds_0.1d"]))

@@ -36,8 +36,8 @@ def correspondence_agreement(T_cam_obj: np.ndarray, K: np.ndarray, pts2d: np.nda
     """
     T = np.asarray(T_cam_obj, np.float64)
     K = np.asarray(K, np.float64)
-    p2 = np.asarray(pts2d, np.float64).reshape(-1, 2) if np.size(pts2d) else np.zeros((0, 2))
-    p3 = np.asarray(pts3d, np.float64).reshape(-1, 3) if np.size(pts3d) else np.zeros((0, 3))
+    p2 = np.asarray(pts2d, np.float64).reshape(-1, 2)
+    p3 = np.asarray(pts3d, np.float64).reshape(-1, 3)
     if T.shape != (4, 4) or K.shape != (3, 3):
         raise ShapeError(f"correspondence_agreement: expected a (4, 4) pose and (3, 3) K, got {T.shape} and {K.shape}")
     if len(p2) != len(p3):
