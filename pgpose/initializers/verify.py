@@ -52,7 +52,7 @@ class SilhouetteScorer:
             return None, small
         with torch.no_grad():
             out = self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
-                                 (sw, sh), self.backend)
+                                 (sw, sh), self.backend, channels="rgb")
         return out, small
 
     def iou(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> float:

@@ -71,6 +71,8 @@ class GSRefinerConfig:
     min_delta: float = cfg_field(1e-3, "relative loss decrease that counts as an improvement")
     min_opacity: float = cfg_field(0.02, "Gaussians with lower opacity are not rendered")
     backend: str = cfg_field("auto", "rasterizer backend")
+    posed: bool = cfg_field(True, "on the CPU, render through the posed fast path (object-frame factors precomputed, "
+                                  "analytic pose gradient of the projection; same result as the general rasterizer)")
     device: str = cfg_field("cpu", "torch device: cpu or cuda")
     threads: int = cfg_field(1, "torch intra-op CPU threads while refining (tensors are small: 1 avoids contention; 0 keeps)")
 
@@ -103,13 +105,13 @@ class GSRefiner:
 
     def attach_gaussians(self, gaussians: Any, diameter: float, center: np.ndarray | None = None) -> None:
         """Use ``gaussians`` (a :class:`GaussianModel`) directly; ``center`` defaults to their mean."""
-        self._g = FixedGaussians(gaussians, self.cfg.min_opacity, self.cfg.device)
+        self._g = FixedGaussians(gaussians, self.cfg.min_opacity, self.cfg.device, posed=self.cfg.posed)
         c = gaussians.means.detach().double().mean(0).numpy() if center is None else np.asarray(center, np.float64)
         self._center = torch.as_tensor(c, dtype=torch.float64)
         self._diameter = float(diameter)
 
     def _render(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
-        return self._g.render(K, T, size, self.cfg.backend)
+        return self._g.render(K, T, size, self.cfg.backend, channels="rgb")
 
     def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
               dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,

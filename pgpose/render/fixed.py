@@ -7,7 +7,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from pgpose.render.rasterize import rasterize
+from pgpose.render.posed import PosedGaussians
+from pgpose.render.rasterize import pick_backend, rasterize
 
 
 class FixedGaussians:
@@ -17,9 +18,14 @@ class FixedGaussians:
         gaussians: a :class:`~pgpose.representations.gaussians.GaussianModel`.
         min_opacity: Gaussians with lower opacity are left out.
         device: torch device of the kept tensors.
+        posed: on the CPU with the ``cpu`` (or ``auto``) backend, render through
+            :class:`~pgpose.render.posed.PosedGaussians` (object-frame factors precomputed, analytic
+            pose gradient of the projection); same images and pose gradients as the general
+            rasterizer up to float32 rounding. Gaussians get no gradients either way.
     """
 
-    def __init__(self, gaussians: Any, min_opacity: float = 0.02, device: str | torch.device = "cpu") -> None:
+    def __init__(self, gaussians: Any, min_opacity: float = 0.02, device: str | torch.device = "cpu",
+                 posed: bool = True) -> None:
         g = gaussians.detach()
         keep = g.opacities > min_opacity
         dev = torch.device(device)
@@ -28,9 +34,18 @@ class FixedGaussians:
         self.scales = g.scales[keep].float().to(dev)
         self.opacities = g.opacities[keep].float().to(dev)
         self.colors = g.sh[keep].float().to(dev)
+        self._posed = PosedGaussians(self.means, self.quats, self.scales, self.opacities, self.colors) \
+            if posed and dev.type == "cpu" else None
 
-    def render(self, K: torch.Tensor, T: torch.Tensor, size: tuple[int, int], backend: str = "auto") -> dict[str, torch.Tensor]:
-        """:func:`pgpose.render.rasterize` of the object; ``size`` is ``(width, height)``."""
+    def render(self, K: torch.Tensor, T: torch.Tensor, size: tuple[int, int], backend: str = "auto",
+               channels: str = "all") -> dict[str, torch.Tensor]:
+        """:func:`pgpose.render.rasterize` of the object at pose ``T``; ``size`` is ``(width, height)``.
+
+        ``channels="rgb"`` lets the posed path composite colour and alpha only (the other
+        backends return every output regardless).
+        """
+        if self._posed is not None and (backend == "cpu" or (backend == "auto" and pick_backend(T.device) == "cpu")):
+            return self._posed.render(K, T, size[0], size[1], channels=channels)
         return rasterize(self.means, self.quats, self.scales, self.opacities, self.colors, K, T, size[0], size[1],
                          backend=backend)
 
