@@ -35,6 +35,9 @@ class InitResult:
             that keep the pose consistent with them; None for retrieval.
         alternatives: other hypotheses the initialiser considered and ranked lower; the pipeline
             refines them too and keeps the best (see ``PosePipeline.hypothesis_tolerance``).
+        correspondences: ``((M, 2) crop pixels, (M, 3) object points, (M,) weights)``, every
+            2D-3D correspondence the hypotheses were ranked by, so refined poses can be scored
+            the same way; None when there were none.
     """
 
     T_cam_obj: np.ndarray | None
@@ -48,6 +51,7 @@ class InitResult:
     info: dict[str, Any] = field(default_factory=dict)
     matches: tuple[np.ndarray, np.ndarray] | None = None
     alternatives: list[InitResult] = field(default_factory=list)
+    correspondences: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly dict (the pose excluded; NaN becomes None)."""

@@ -209,6 +209,9 @@ class PnPInitializer:
         best.alternatives = [pool[i] for i in order[1:self.cfg.hypotheses]]
         ranking = [{"pose": p.name, "agreement": None if a is None else round(a, 4)} for p, a in zip(pool, scores)]
         best.info = {**first.info, **best.info, "hypotheses": [ranking[i] for i in order]}
+        if corr is not None and len(corr) > 0:
+            w = np.ones(len(corr)) if corr.weights is None else np.asarray(corr.weights, np.float64)
+            best.correspondences = (np.asarray(corr.pts2d, np.float64), np.asarray(corr.pts3d, np.float64), w)
         return best
 
     def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None,

@@ -21,6 +21,7 @@ import numpy as np
 
 from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
+from pgpose.initializers.agreement import correspondence_agreement
 from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
@@ -151,7 +152,9 @@ class PosePipeline:
         The best is the lowest final loss, or, among the candidates within
         ``hypothesis_tolerance`` of it, the one whose render's edges agree best with the crop.
         The reported initial pose stays the initialiser's choice; the winning
-        :class:`RefineResult` lists every candidate's initialiser, loss and edge agreement in
+        :class:`RefineResult` lists every candidate's initialiser, refined loss, refined pose,
+        edge agreement (where it was needed) and the share of the initialiser's correspondences
+        the refined pose explains (``agreement``, where there were correspondences) in
         ``info["hypotheses"]``.
         """
         cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
@@ -160,7 +163,13 @@ class PosePipeline:
             extra = {"matches": c.matches} if self._refiner_takes_matches and c.matches is not None else {}
             r = self.refiner.refine(image, K, mask, c.T_cam_obj, **extra)
             results.append(r)
-            scores.append({"initializer": c.name, "loss": None if not np.isfinite(r.loss) else float(r.loss)})
+            score = {"initializer": c.name, "loss": None if not np.isfinite(r.loss) else float(r.loss)}
+            if init.correspondences is not None:
+                score["agreement"] = round(correspondence_agreement(r.T_cam_obj, K, *init.correspondences[:2],
+                                                                    init.correspondences[2]), 4)
+            if len(cands) > 1:
+                score["T_cam_obj"] = np.round(r.T_cam_obj, 6).tolist()
+            scores.append(score)
         losses = np.array([r.loss if np.isfinite(r.loss) else np.inf for r in results])
         k = int(np.argmin(losses))
         if len(cands) > 1 and mask is not None and np.isfinite(losses[k]):

@@ -137,6 +137,8 @@ def test_ranking_follows_the_correspondences(toy_record) -> None:
     assert [r["pose"] for r in ranking] == ["pnp", "retrieval"]
     assert ranking[0]["agreement"] > 0.95 > ranking[1]["agreement"]
     assert res.summary()["hypotheses"] == ranking
+    p2, p3, w = res.correspondences  # handed on, so the pipeline can score the refined poses alike
+    assert p2.shape == (len(p3), 2) and p3.shape[1] == 3 and w.shape == (len(p3),)
     one = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, hypotheses=1))
     one.attach(toy_record)
     one.source = init.source

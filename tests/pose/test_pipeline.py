@@ -102,21 +102,26 @@ def test_alternative_hypotheses_are_refined_and_the_lower_loss_kept(toy_record, 
         assert summary["from"] == ref.info["from"] and len(summary["hypotheses"]) == 2
 
 
-def test_hypotheses_with_the_same_loss_are_ranked_by_edges(toy_record, frame) -> None:
-    from pgpose.initializers.base import InitResult
+def _same_loss_pipeline(toy_record, frame):
+    """A full pipeline whose refiner keeps each pose and reports the same loss, and the frame's crop."""
     from pgpose.refiners.base import RefineResult
 
     class SameLoss:
-        """A refiner that keeps the pose and reports the same loss for every hypothesis."""
-
         def refine(self, image, K, mask, T_init):
             return RefineResult(np.asarray(T_init).copy(), "same", loss=1.0)
 
-    img, mask, K, T = frame
+    img, mask, K, _ = frame
     pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
     pipe.refiner, pipe._refiner_takes_matches = SameLoss(), False
     crop = pipe.crop_for(K, mask_bbox(mask))
-    ci, cm = cut(img, crop), cut(mask, crop)
+    return pipe, crop, cut(img, crop), cut(mask, crop)
+
+
+def test_hypotheses_with_the_same_loss_are_ranked_by_edges(toy_record, frame) -> None:
+    from pgpose.initializers.base import InitResult
+
+    T = frame[3]
+    pipe, crop, ci, cm = _same_loss_pipeline(toy_record, frame)
     c = toy_record.gaussians.means.detach().double().mean(0).numpy()
     S = np.eye(4)
     S[:3, :3] = [[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]
@@ -128,3 +133,20 @@ def test_hypotheses_with_the_same_loss_are_ranked_by_edges(toy_record, frame) ->
     assert edges[1] > edges[0]
     pipe.hypothesis_tolerance = -1.0  # nothing within tolerance: the lowest loss (the first) wins
     assert pipe._refine_best(ci, crop.K, cm, init).info["from"] == "pnp"
+
+
+def test_refined_hypotheses_report_their_pose_and_correspondence_agreement(toy_record, frame) -> None:
+    from pgpose.initializers.base import InitResult
+
+    T = frame[3]
+    pipe, crop, ci, cm = _same_loss_pipeline(toy_record, frame)
+    pipe.hypothesis_tolerance = -1.0  # no edge tie-break needed here
+    pts3d = toy_record.gaussians.means.detach().double().numpy()[::7]
+    uvw = (pts3d @ T[:3, :3].T + T[:3, 3]) @ crop.K.T
+    corr = (uvw[:, :2] / uvw[:, 2:], pts3d, np.ones(len(pts3d)))
+    bad = T.copy()
+    bad[:3, 3] += [0.03, 0.0, 0.0]
+    init = InitResult(bad, "pnp", alternatives=[InitResult(T, "retrieval")], correspondences=corr)
+    hyps = pipe._refine_best(ci, crop.K, cm, init).info["hypotheses"]
+    assert hyps[1]["agreement"] == 1.0 and hyps[0]["agreement"] < 0.5
+    np.testing.assert_allclose(hyps[1]["T_cam_obj"], T, atol=1e-6)
