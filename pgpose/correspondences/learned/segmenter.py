@@ -28,6 +28,8 @@ class LearnedSegmenterConfig:
     grabcut_fg: float = cfg_field(0.95, "GrabCut seed: probabilities at or above this are certain object")
     grabcut_bg: float = cfg_field(0.3, "GrabCut seed: probabilities at or below this are certain background")
     grabcut_agreement: float = cfg_field(0.5, "keep GrabCut's mask only if its IoU with the thresholded one reaches this")
+    hidden_threshold: float = cfg_field(0.7, "amodal head: pixels above this whose visible-object probability is below "
+                                             "grabcut_bg are the object behind an occluder")
 
 
 def _check_image(image: np.ndarray, where: str) -> np.ndarray:
@@ -85,6 +87,22 @@ class LearnedSegmenter:
             ``(mask (H, W) bool, score)``; the score is the mean object probability inside the
             mask (0 when the mask is empty).
         """
+        mask, score, _ = self.segment_amodal(image)
+        return mask, score
+
+    def segment_amodal(self, image: np.ndarray) -> tuple[np.ndarray, float, np.ndarray | None]:
+        """Visible and amodal object masks of a crop around the object.
+
+        The amodal mask is the visible one plus the pixels the network's amodal head puts on the
+        object while its visible head puts them off it: the object behind an occluder.
+
+        Args:
+            image: (H, W, 3) uint8 RGB crop.
+
+        Returns:
+            ``(mask, score, amodal)``: as :meth:`segment`, and the (H, W) bool amodal mask, or
+            None when the network has no amodal head (records built before it).
+        """
         image = _check_image(image, "LearnedSegmenter.segment")
         pred = self._model().predict(image)
         H, W = image.shape[:2]
@@ -93,7 +111,11 @@ class LearnedSegmenter:
         if self.cfg.grabcut and mask.any():
             mask, _ = grabcut_refine(image, prob, self.cfg.threshold, self.cfg.grabcut_fg, self.cfg.grabcut_bg,
                                      min_agreement=self.cfg.grabcut_agreement)
-        return mask, float(prob[mask].mean()) if mask.any() else 0.0
+        amodal = None
+        if pred.amodal is not None:
+            whole = cv2.resize(pred.amodal.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+            amodal = mask | ((whole > self.cfg.hidden_threshold) & (prob < self.cfg.grabcut_bg))
+        return mask, float(prob[mask].mean()) if mask.any() else 0.0, amodal
 
     def localize(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
         """Bounding box of the object in a full camera frame.
