@@ -67,6 +67,7 @@ class PosePipeline:
         self.refiner.attach(record)
         self._refiner_takes_matches = accepts_matches(self.refiner)
         self._refiner_takes_amodal = accepts_keyword(self.refiner, "amodal_mask")
+        self._initializer_takes_amodal = accepts_keyword(self.initializer, "amodal_mask", "initialize")
 
     def crop_for(self, K: np.ndarray, bbox: tuple[float, float, float, float]) -> Crop:
         """The working crop around ``bbox`` (image K ``(3, 3)``)."""
@@ -135,7 +136,8 @@ class PosePipeline:
             return done("object not found: empty mask in the working crop", T_cam_obj=None, T_init=None, bbox=crop.bbox)
 
         t = time.perf_counter()
-        init = self.initializer.initialize(crop_img, crop.K, crop_mask)
+        extra = {"amodal_mask": crop_amodal} if crop_amodal is not None and self._initializer_takes_amodal else {}
+        init = self.initializer.initialize(crop_img, crop.K, crop_mask, **extra)
         timings["init"] = time.perf_counter() - t
         init_info = init.summary()
         if init.fallback:

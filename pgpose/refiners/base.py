@@ -54,11 +54,11 @@ class RefineResult:
         return out
 
 
-def accepts_keyword(refiner: Any, name: str) -> bool:
-    """Whether ``refiner.refine`` takes the keyword ``name`` (``matches``, ``amodal_mask``; plugins
-    written without them work)."""
+def accepts_keyword(component: Any, name: str, method: str = "refine") -> bool:
+    """Whether ``component.<method>`` takes the keyword ``name`` (``matches``, ``amodal_mask``;
+    plugins written without them work)."""
     try:
-        params = inspect.signature(refiner.refine).parameters
+        params = inspect.signature(getattr(component, method)).parameters
     except (TypeError, ValueError):
         return False
     return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
