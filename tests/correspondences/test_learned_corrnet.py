@@ -131,7 +131,6 @@ def test_batch_occluders_remove_targets(bank):
     assert torch.all(b["coords"][(b["mask"] == 0)[:, None].expand(-1, 3, -1, -1)] == 0)
     alpha = torch.from_numpy(bank.alpha[np.arange(6)]) > 127
     assert torch.equal(b["mask"].bool() | occ & alpha, alpha)
-    assert torch.equal(b["amodal"].bool(), alpha)  # the amodal target keeps the occluded part
 
 
 def test_relighting_changes_appearance_not_targets(bank):
@@ -154,42 +153,6 @@ def test_network_shapes():
     assert out["mask"].shape == (2, 32, 48) and out["coords"].shape == (2, 3, 32, 48) and out["log_scale"].shape == (2, 32, 48)
     with pytest.raises(ShapeError):
         net(torch.rand(1, 3, 60, 64))
-    assert "amodal" not in out
-    assert CorrNet(8, amodal=True).eval()(torch.rand(1, 3, 64, 64))["amodal"].shape == (1, 32, 32)
-
-
-def test_amodal_mask_adds_the_hidden_object_and_old_weights_have_none(tmp_path, gaussians, tiny_weights):
-    from pgpose.correspondences.learned import LearnedSegmenter
-
-    assert tiny_weights[0]["config"]["amodal"] and 0 <= tiny_weights[1]["val_amodal_iou"] <= 1
-    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
-    seg = LearnedSegmenter()
-    seg.cfg.grabcut = False
-    seg.attach(rec)
-    net = seg.model.net
-    with torch.no_grad():  # visible head: object in the left half only; amodal head: everywhere
-        net.head.weight.zero_()
-        net.head.bias.copy_(torch.tensor([0.0, 0.0, 0.0, 0.0, 0.0, 5.0]))
-    forward = net.forward
-
-    def left_half_visible(x):
-        out = forward(x)
-        vis = torch.full_like(out["mask"], -5.0)
-        vis[..., : vis.shape[-1] // 2] = 5.0
-        return {**out, "mask": vis}
-
-    net.forward = left_half_visible
-    image = np.zeros((64, 64, 3), np.uint8)
-    mask, _, amodal = seg.segment_amodal(image)
-    assert mask[:, :28].all() and not mask[:, 36:].any()
-    assert amodal[:, :28].all() and amodal[:, 36:].all()  # the right half is hidden object
-    old = {**tiny_weights[0], "config": {k: v for k, v in tiny_weights[0]["config"].items() if k != "amodal"}}
-    old["state_dict"] = {**old["state_dict"], "head.weight": old["state_dict"]["head.weight"][:5],
-                         "head.bias": old["state_dict"]["head.bias"][:5]}
-    rec_old = _record(tmp_path / "old", gaussians, {"corrnet.pt": old, "corrnet.json": tiny_weights[1]})
-    seg_old = LearnedSegmenter()
-    seg_old.attach(rec_old)
-    assert seg_old.segment_amodal(image)[2] is None
 
 
 def test_symmetry_axis_rule():
@@ -275,7 +238,7 @@ def test_correspond_in_input_pixels(tmp_path, gaussians, tiny_weights):
     # an always-object network: constant mask logit, so every (eroded) pixel gives a point
     with torch.no_grad():
         src.model.net.head.weight.zero_()
-        src.model.net.head.bias.copy_(torch.tensor([5.0, 0.1, 0.2, 0.3, 0.0, 5.0]))
+        src.model.net.head.bias.copy_(torch.tensor([5.0, 0.1, 0.2, 0.3, 0.0]))
     image = np.random.default_rng(0).integers(0, 255, (60, 100, 3), dtype=np.uint8)
     c = src.correspond(image, np.eye(3))
     assert len(c) > 0 and c.pts2d.shape == (len(c), 2) and c.pts3d.shape == (len(c), 3)
@@ -356,3 +319,26 @@ def test_background_photos_are_the_same_in_every_process() -> None:
             "print(hashlib.md5(b''.join(np.ascontiguousarray(_photo(n)).tobytes() for n in TRAIN_PHOTOS)).hexdigest())")
     runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout for _ in range(2)}
     assert len(runs) == 1
+
+
+def test_segment_amodal_completes_a_notched_mask(tmp_path, gaussians, tiny_weights):
+    from pgpose.correspondences.learned import LearnedSegmenter
+    from pgpose.correspondences.learned.model import Prediction
+
+    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
+    seg = LearnedSegmenter()
+    seg.cfg.grabcut = False
+    seg.attach(rec)
+    assert seg.solidity_threshold is not None and 0.5 < seg.solidity_threshold < 1.0  # from the templates
+    prob = np.zeros((32, 32), np.float32)
+    prob[6:26, 4:28] = 1.0
+    seg.model.predict = lambda image, size=None: Prediction(prob, np.zeros((32, 32, 3)), np.zeros((32, 32)), None)
+    image = np.zeros((64, 64, 3), np.uint8)
+    mask, _, amodal = seg.segment_amodal(image)
+    assert amodal is None and mask.any()  # a solid rectangle: nothing to complete
+    prob[14:26, 12:20] = 0.0  # an occluder's notch
+    mask, _, amodal = seg.segment_amodal(image)
+    assert amodal is not None and amodal.sum() > mask.sum() * 1.1 and (amodal | mask).sum() == amodal.sum()
+    seg.cfg.complete_occlusion = False
+    seg.attach(rec)
+    assert seg.segment_amodal(image)[2] is None

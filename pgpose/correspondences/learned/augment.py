@@ -245,8 +245,7 @@ def make_batch(bank: RenderBank, idx: np.ndarray, pool: torch.Tensor, rng: np.ra
     Returns:
         ``image`` (B, 3, H, W) float32 in [0, 1]; ``mask`` (B, H, W) float32 visible-object
         target; ``coords`` (B, 3, H, W) float32 normalised object coordinates (0 off the object);
-        ``occluder`` (B, H, W) bool; ``amodal`` (B, H, W) float32 whole-object target (occluded
-        pixels included).
+        ``occluder`` (B, H, W) bool.
     """
     B = len(idx)
     rgb = torch.from_numpy(bank.rgb[idx]).permute(0, 3, 1, 2).float().div_(255.0).contiguous()
@@ -271,4 +270,4 @@ def make_batch(bank: RenderBank, idx: np.ndarray, pool: torch.Tensor, rng: np.ra
         img = torch.where(occ[:, None], fill, img)
     img = photometric(img, rng, strength)
     mask = (obj & ~occ).float()
-    return {"image": img, "mask": mask, "coords": coords * mask[:, None], "occluder": occ, "amodal": obj.float()}
+    return {"image": img, "mask": mask, "coords": coords * mask[:, None], "occluder": occ}

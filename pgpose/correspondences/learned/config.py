@@ -28,8 +28,6 @@ class CorrNetConfig:
     small_fraction: float = cfg_field(0.1, "fraction of zoomed-out views (object 12-45% of the crop) for localisation")
     relight_p: float = cfg_field(0.8, "probability of relighting a crop with random lights on the rendered normals")
     occlude_p: float = cfg_field(0.35, "probability of a random occluder over the object")
-    amodal: bool = cfg_field(True, "also learn the amodal mask (the whole silhouette, occluded parts included), which "
-                                   "the refiner's silhouette terms use so an occluder does not push the pose")
     augment: float = cfg_field(1.0, "strength of the photometric augmentation (0 = none)")
     sym_steps: int = cfg_field(36, "rotations about the symmetry axis in the min-over-symmetries loss")
     val_views: int = cfg_field(32, "held-out synthetic crops for the reported validation mask IoU")

@@ -61,15 +61,6 @@ def coord_loss(pred: torch.Tensor, log_scale: torch.Tensor, target: torch.Tensor
     return loss, mean_l1
 
 
-def downsample_mask(mask: torch.Tensor, stride: int) -> torch.Tensor:
-    """A mask target at the network's output stride: object where most of the covered pixels are.
-
-    Shape:
-        mask (B, H, W) -> (B, H / stride, W / stride) float32 in {0, 1}
-    """
-    return (F.avg_pool2d(mask[:, None], stride)[:, 0] > 0.5).float()
-
-
 def downsample_targets(mask: torch.Tensor, coords: torch.Tensor, stride: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Targets at the network's output stride.
 

@@ -28,15 +28,12 @@ class Prediction:
         log_scale: (h, w) predicted log-scale of the coordinate error (lower = more confident).
         uv: (h, w, 2) centres of the output pixels in the *input image's* pixel coordinates
             (continuous convention).
-        amodal: (h, w) probability that the pixel lies on the object's whole silhouette,
-            occluded parts included; None for networks trained without the amodal head.
     """
 
     prob: np.ndarray
     coords: np.ndarray
     log_scale: np.ndarray
     uv: np.ndarray
-    amodal: np.ndarray | None = None
 
 
 class CorrNetModel:
@@ -49,7 +46,7 @@ class CorrNetModel:
     def __init__(self, weights: dict[str, Any]) -> None:
         cfg = weights["config"]
         self.size = int(cfg["size"])
-        self.net = CorrNet(int(cfg["width"]), amodal=bool(cfg.get("amodal", False)))
+        self.net = CorrNet(int(cfg["width"]))
         self.net.load_state_dict(weights["state_dict"])
         self.net.eval()
         self.centre = np.asarray(weights["centre"], np.float64)
@@ -103,5 +100,4 @@ class CorrNetModel:
         jj, ii = np.meshgrid(np.arange(gw), np.arange(gh))
         # output pixel (i, j) covers network pixels [STRIDE j, STRIDE (j+1)); network u = image u * w / W
         uv = np.stack([(jj + 0.5) * STRIDE * W / w, (ii + 0.5) * STRIDE * H / h], -1)
-        amodal = torch.sigmoid(out["amodal"][0]).numpy() if "amodal" in out else None
-        return Prediction(prob, c, ls, uv, amodal)
+        return Prediction(prob, c, ls, uv)

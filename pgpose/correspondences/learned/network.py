@@ -2,9 +2,8 @@
 
 Input: an RGB crop ``(B, 3, H, W)`` in [0, 1] with H and W multiples of 16. Output, at stride
 ``2`` (``(H/2, W/2)``): a mask logit, 3 normalised object coordinates (the object box spans
-[-1, 1]), a log-scale ``s`` of the coordinate error (a Laplace likelihood's log-scale: low
-``s`` = confident) and, with ``amodal``, a second mask logit for the whole silhouette, the parts
-an occluder hides included (the object is known, so its hidden outline can be completed). The stem halves the resolution right away, which keeps a 128x128 forward
+[-1, 1]) and a log-scale ``s`` of the coordinate error (a Laplace likelihood's log-scale: low
+``s`` = confident). The stem halves the resolution right away, which keeps a 128x128 forward
 pass at a few milliseconds on a CPU; coordinates at stride 2 are dense enough for PnP.
 """
 
@@ -36,16 +35,14 @@ class CorrNet(nn.Module):
 
     Args:
         width: channels at the first level; later levels use 2x, 4x, 6x.
-        amodal: add the amodal mask head.
 
     Shape:
         input (B, 3, H, W) -> dict of ``mask`` (B, H/2, W/2) logits, ``coords`` (B, 3, H/2, W/2),
-        ``log_scale`` (B, H/2, W/2), and ``amodal`` (B, H/2, W/2) logits with ``amodal``.
+        ``log_scale`` (B, H/2, W/2).
     """
 
-    def __init__(self, width: int = 24, amodal: bool = False) -> None:
+    def __init__(self, width: int = 24) -> None:
         super().__init__()
-        self.amodal = bool(amodal)
         c = [width, 2 * width, 4 * width, 6 * width]
         self.stem = nn.Sequential(nn.Conv2d(3, c[0], 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(c[0]),
                                   nn.ReLU(inplace=True))
@@ -56,7 +53,7 @@ class CorrNet(nn.Module):
         self.dec2 = _block(c[3] + c[2], c[2])
         self.dec1 = _block(c[2] + c[1], c[1])
         self.dec0 = _block(c[1] + c[0], c[0])
-        self.head = nn.Conv2d(c[0], 6 if self.amodal else 5, 1)
+        self.head = nn.Conv2d(c[0], 5, 1)
 
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
         if image.dim() != 4 or image.shape[1] != 3 or image.shape[2] % DIVISOR or image.shape[3] % DIVISOR:
@@ -70,10 +67,7 @@ class CorrNet(nn.Module):
         d1 = self.dec1(torch.cat([F.interpolate(d2, scale_factor=2.0, mode="nearest"), e1], 1))
         d0 = self.dec0(torch.cat([F.interpolate(d1, scale_factor=2.0, mode="nearest"), e0], 1))
         out = self.head(d0)
-        res = {"mask": out[:, 0], "coords": out[:, 1:4], "log_scale": out[:, 4]}
-        if self.amodal:
-            res["amodal"] = out[:, 5]
-        return res
+        return {"mask": out[:, 0], "coords": out[:, 1:4], "log_scale": out[:, 4]}
 
 
 def num_parameters(net: nn.Module) -> int:

@@ -14,7 +14,7 @@ from pgpose import config as _config
 from pgpose.correspondences.learned.augment import background_pool, make_batch
 from pgpose.correspondences.learned.bank import RenderBank, render_bank, sample_views
 from pgpose.correspondences.learned.config import CorrNetConfig
-from pgpose.correspondences.learned.losses import coord_loss, downsample_mask, downsample_targets, mask_loss
+from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
 from pgpose.correspondences.learned.precision import autocast, resolve_precision
 from pgpose.correspondences.learned.symmetry import axis_rotations, box_frame, symmetry_axis
@@ -91,7 +91,7 @@ def train_corrnet(
             vrng = np.random.default_rng([seed, 21])
             val = make_batch(bank, vrng.integers(len(bank), size=cfg.val_views), pool, vrng,
                              relight_p=1.0, occlude_p=cfg.occlude_p, strength=cfg.augment)
-            net = CorrNet(cfg.width, amodal=cfg.amodal).to(memory_format=torch.channels_last)
+            net = CorrNet(cfg.width).to(memory_format=torch.channels_last)
             opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
             sched = torch.optim.lr_scheduler.LambdaLR(
                 opt, lambda i: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(i, cfg.iterations) / cfg.iterations)))
@@ -111,8 +111,6 @@ def train_corrnet(
                 lm = mask_loss(out["mask"], mask)
                 lc, l1 = coord_loss(out["coords"], out["log_scale"], coords, valid, rots, scale)
                 loss = lm + lc
-                if cfg.amodal:
-                    loss = loss + mask_loss(out["amodal"], downsample_mask(b["amodal"], STRIDE))
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -129,7 +127,6 @@ def train_corrnet(
                 vo = net(val["image"].contiguous(memory_format=torch.channels_last))
                 _, vl1 = coord_loss(vo["coords"], vo["log_scale"], vc, vv, rots, scale)
                 viou = _mask_iou(vo["mask"], vm)
-                va_iou = _mask_iou(vo["amodal"], downsample_mask(val["amodal"], STRIDE)) if cfg.amodal else None
     finally:
         torch.set_num_threads(threads)
     net = net.to(memory_format=torch.contiguous_format)
@@ -152,7 +149,6 @@ def train_corrnet(
         "parameters": num_parameters(net),
         "final": logs,
         "val_mask_iou": viou,
-        "val_amodal_iou": va_iou,
         "val_coord_l1": float(vl1),
         "stopped_early": it < cfg.iterations,
         "precision": precision,
