@@ -129,16 +129,13 @@ class PnPInitializer:
             if len(pts) >= 10:
                 self.flips = near_symmetries(pts, float(record.meta.diameter), self.cfg.flip_max_chamfer, self.cfg.flip_max)
 
-    def initialize(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None,
-                   amodal_mask: np.ndarray | None = None) -> InitResult:
+    def initialize(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> InitResult:
         """Initial pose of a query crop (see the module docstring).
 
         Args:
             image: (H, W, 3) uint8 RGB crop.
             K: (3, 3) intrinsics of the crop.
             mask: (H, W) bool object mask, when known (restricts keypoints; needed by retrieval).
-            amodal_mask: (H, W) bool whole-object mask (occluded parts included), or None; the
-                translation fit and the silhouette comparison use ``mask | amodal_mask``.
 
         Returns:
             The best-ranked hypothesis (the PnP pose with its inlier count and reprojection
@@ -148,9 +145,6 @@ class PnPInitializer:
         """
         t0 = time.perf_counter()
         image, K, mask = check_query(image, K, mask, "initializer 'pnp'")
-        sil = mask
-        if mask is not None and amodal_mask is not None:
-            sil = mask | check_query(image, K, amodal_mask, "initializer 'pnp': amodal_mask")[2]
         info: dict[str, Any] = {"features": self.cfg.features}
         corr = None
         if self.source is None:
@@ -167,8 +161,8 @@ class PnPInitializer:
                 matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
                 res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
-                res, iou = self._fit(res, K, sil)
-                pool = self._select(res, image, K, mask, iou, sil)
+                res, iou = self._fit(res, K, mask)
+                pool = self._select(res, image, K, mask, iou)
                 res = self._ranked(pool, corr, K)
                 res.seconds = time.perf_counter() - t0
                 return res
@@ -221,19 +215,17 @@ class PnPInitializer:
         return best
 
     def _select(self, pnp: InitResult, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None,
-                iou_pnp: float | None = None, sil: np.ndarray | None = None) -> list[InitResult]:
+                iou_pnp: float | None = None) -> list[InitResult]:
         """``[PnP pose, retrieval pose]``, or the other way round when the retrieval pose's
         silhouette fits the query mask better (``iou_pnp``: the PnP pose's IoU when already
-        known; ``sil``: the mask the silhouettes are compared with, default ``mask``); just
-        ``[PnP pose]`` without ``select``, a mask or a retrieval pose."""
-        sil = mask if sil is None else sil
+        known); just ``[PnP pose]`` without ``select``, a mask or a retrieval pose."""
         if not self.cfg.select or self.scorer is None or self.retrieval is None or mask is None or not mask.any():
             return [pnp]
         ret = self.retrieval.initialize(image, K, mask)
         if ret.T_cam_obj is None:
             return [pnp]
-        iou_p = self.scorer.iou(pnp.T_cam_obj, K, sil) if iou_pnp is None else iou_pnp
-        iou_r = self.scorer.iou(ret.T_cam_obj, K, sil)
+        iou_p = self.scorer.iou(pnp.T_cam_obj, K, mask) if iou_pnp is None else iou_pnp
+        iou_r = self.scorer.iou(ret.T_cam_obj, K, mask)
         chosen, other = (ret, pnp) if iou_r > iou_p + self.cfg.select_margin else (pnp, ret)
         chosen.info = {**pnp.info, **ret.info, **chosen.info,
                        "selected": {"pose": chosen.name, "pnp_iou": round(iou_p, 4), "retrieval_iou": round(iou_r, 4),

@@ -26,7 +26,7 @@ from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
-from pgpose.refiners.base import accepts_keyword, accepts_matches
+from pgpose.refiners.base import accepts_matches
 from pgpose.types import check_K
 from pgpose.variants import ResolvedVariant, resolve
 
@@ -66,8 +66,6 @@ class PosePipeline:
         self.refiner = self.variant.build("refiner")
         self.refiner.attach(record)
         self._refiner_takes_matches = accepts_matches(self.refiner)
-        self._refiner_takes_amodal = accepts_keyword(self.refiner, "amodal_mask")
-        self._initializer_takes_amodal = accepts_keyword(self.initializer, "amodal_mask", "initialize")
 
     def crop_for(self, K: np.ndarray, bbox: tuple[float, float, float, float]) -> Crop:
         """The working crop around ``bbox`` (image K ``(3, 3)``)."""
@@ -122,22 +120,17 @@ class PosePipeline:
         crop = self.crop_for(K, loc.bbox if loc.bbox is not None else (0.0, 0.0, float(w), float(h)))
         crop_img = cut(image, crop)
         crop_mask = cut(loc.mask, crop) if loc.mask is not None else None
-        crop_amodal = None
         timings["crop"] = time.perf_counter() - t
         if crop_mask is None and self.locator.can_segment():
             t = time.perf_counter()
-            crop_mask, score, crop_amodal = self.locator.segment_crop(crop_img)
+            crop_mask, score = self.locator.segment_crop(crop_img)
             timings["segmentation"] += time.perf_counter() - t
             notes.append(f"learned segmenter: crop mask score {score:.2f}")
-            if crop_amodal is not None and crop_amodal.sum() > 1.02 * crop_mask.sum():
-                notes.append(f"learned segmenter: occlusion completed, the amodal mask is "
-                             f"{crop_amodal.sum() / max(crop_mask.sum(), 1):.2f}x the visible one")
         if crop_mask is not None and not crop_mask.any():
             return done("object not found: empty mask in the working crop", T_cam_obj=None, T_init=None, bbox=crop.bbox)
 
         t = time.perf_counter()
-        extra = {"amodal_mask": crop_amodal} if crop_amodal is not None and self._initializer_takes_amodal else {}
-        init = self.initializer.initialize(crop_img, crop.K, crop_mask, **extra)
+        init = self.initializer.initialize(crop_img, crop.K, crop_mask)
         timings["init"] = time.perf_counter() - t
         init_info = init.summary()
         if init.fallback:
@@ -146,15 +139,14 @@ class PosePipeline:
             return done(init.status, T_cam_obj=None, T_init=None, initializer=init_info, bbox=crop.bbox)
 
         t = time.perf_counter()
-        ref = self._refine_best(crop_img, crop.K, crop_mask, init, crop_amodal)
+        ref = self._refine_best(crop_img, crop.K, crop_mask, init)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
                     refiner=ref.summary(), bbox=crop.bbox)
 
-    def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any,
-                     amodal: np.ndarray | None = None) -> Any:
+    def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
 
         The best is the lowest final loss, or, among the candidates within
@@ -163,15 +155,12 @@ class PosePipeline:
         :class:`RefineResult` lists every candidate's initialiser, refined loss, refined pose,
         edge agreement (where it was needed) and the share of the initialiser's correspondences
         the refined pose explains (``agreement``, where there were correspondences) in
-        ``info["hypotheses"]``. ``amodal`` (the whole silhouette, occluded parts included) goes
-        to refiners that take it.
+        ``info["hypotheses"]``.
         """
         cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
         results, scores = [], []
         for c in cands:
             extra = {"matches": c.matches} if self._refiner_takes_matches and c.matches is not None else {}
-            if amodal is not None and self._refiner_takes_amodal:
-                extra["amodal_mask"] = amodal
             r = self.refiner.refine(image, K, mask, c.T_cam_obj, **extra)
             results.append(r)
             score = {"initializer": c.name, "loss": None if not np.isfinite(r.loss) else float(r.loss)}

@@ -78,13 +78,12 @@ class QueryLocator:
             return Localisation(None, None, 0.0, "learned segmenter: object not found in the image")
         return Localisation(bbox, None, float(score), f"learned segmenter: localised with score {score:.2f}")
 
-    def segment_crop(self, crop: np.ndarray) -> tuple[np.ndarray, float, np.ndarray | None]:
-        """Visible mask, score and amodal mask (or None) of the object in a working crop (learned
-        segmenter only; see :meth:`LearnedSegmenter.segment_amodal`)."""
+    def segment_crop(self, crop: np.ndarray) -> tuple[np.ndarray, float]:
+        """Mask of the object in a working crop (learned segmenter only)."""
         if self.segmenter is None:
             raise PgposeError("QueryLocator.segment_crop: no segmenter available")
-        mask, score, amodal = self.segmenter.segment_amodal(crop)
-        return np.asarray(mask, bool), float(score), None if amodal is None else np.asarray(amodal, bool)
+        mask, score = self.segmenter.segment(crop)
+        return np.asarray(mask, bool), float(score)
 
 
 def _learned_segmenter(record: Any) -> tuple[Any, str | None]:

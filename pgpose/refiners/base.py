@@ -54,16 +54,10 @@ class RefineResult:
         return out
 
 
-def accepts_keyword(component: Any, name: str, method: str = "refine") -> bool:
-    """Whether ``component.<method>`` takes the keyword ``name`` (``matches``, ``amodal_mask``;
-    plugins written without them work)."""
+def accepts_matches(refiner: Any) -> bool:
+    """Whether ``refiner.refine`` takes the ``matches`` keyword (plugins written without it work)."""
     try:
-        params = inspect.signature(getattr(component, method)).parameters
+        params = inspect.signature(refiner.refine).parameters
     except (TypeError, ValueError):
         return False
-    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-
-
-def accepts_matches(refiner: Any) -> bool:
-    """Whether ``refiner.refine`` takes the ``matches`` keyword."""
-    return accepts_keyword(refiner, "matches")
+    return "matches" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())

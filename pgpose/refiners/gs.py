@@ -7,8 +7,7 @@ object diameters, so rotation and translation steps have comparable scales for A
 
 The loss (weights in :class:`GSRefinerConfig`) sums
 
-* a silhouette term (squared difference of the rendered alpha and the query mask; the amodal
-  mask when the segmenter gives one, so the part an occluder hides still counts as object),
+* a silhouette term (squared difference of the rendered alpha and the query mask),
 * a geometric term (chamfer distance of the rendered silhouette edges to the query mask's edges,
   from a distance transform: it pulls from afar where the silhouettes do not overlap),
 * a keypoint term, when the initialiser hands over its PnP inliers (``matches``): their robust
@@ -68,8 +67,6 @@ class GSRefinerConfig:
     max_matches: int = cfg_field(300, "at most this many matches enter the keypoint term (evenly subsampled)")
     photometric_weight: float = cfg_field(0.1, "weight of the gain/bias-invariant photometric term")
     photometric_blur: float = cfg_field(1.0, "Gaussian blur (px) of render and query before the photometric term")
-    amodal: bool = cfg_field(True, "silhouette and edge terms against the amodal mask when one is given (occluded "
-                                   "object parts count as object); the photometric term keeps the visible mask")
     patience: int = cfg_field(8, "stop a stage after this many steps without improvement")
     min_delta: float = cfg_field(1e-3, "relative loss decrease that counts as an improvement")
     min_opacity: float = cfg_field(0.02, "Gaussians with lower opacity are not rendered")
@@ -116,15 +113,13 @@ class GSRefiner:
     def _render(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
         return self._g.render(K, T, size, self.cfg.backend, channels="rgb")
 
-    def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor,
-              masks: tuple[torch.Tensor, torch.Tensor], dist: torch.Tensor,
-              kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
+    def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
+              dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
               ) -> tuple[torch.Tensor, dict[str, float]]:
-        """The weighted loss at pose ``T``; ``masks`` = (silhouette mask, visible mask)."""
         out = self._render(T.float(), K, size)
-        l_sil = silhouette_loss(out["alpha"], masks[0])
+        l_sil = silhouette_loss(out["alpha"], mask)
         l_edge = edge_loss(out["alpha"], dist)
-        l_photo = affine_photometric_loss(blur(out["rgb"], self.cfg.photometric_blur), target, masks[1])
+        l_photo = affine_photometric_loss(blur(out["rgb"], self.cfg.photometric_blur), target, mask)
         loss = self.cfg.silhouette_weight * l_sil + self.cfg.edge_weight * l_edge + self.cfg.photometric_weight * l_photo
         terms = {"silhouette": float(l_sil.detach()), "edge": float(l_edge.detach()), "photometric": float(l_photo.detach())}
         if kp is not None:
@@ -149,20 +144,18 @@ class GSRefiner:
         return torch.from_numpy(K.copy()), torch.from_numpy(p2), torch.from_numpy(p3), float(side)
 
     def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
-               matches: tuple[np.ndarray, np.ndarray] | None = None, amodal_mask: np.ndarray | None = None,
-               ) -> RefineResult:
+               matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
         """Refine ``T_init`` against a query crop (see :meth:`_refine`; runs with ``cfg.threads``)."""
         before = torch.get_num_threads()
         if self.cfg.threads > 0:
             torch.set_num_threads(self.cfg.threads)
         try:
-            return self._refine(image, K, mask, T_init, matches, amodal_mask)
+            return self._refine(image, K, mask, T_init, matches)
         finally:
             torch.set_num_threads(before)
 
     def _refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
-                matches: tuple[np.ndarray, np.ndarray] | None = None, amodal_mask: np.ndarray | None = None,
-                ) -> RefineResult:
+                matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
         """Refine ``T_init`` against a query crop.
 
         Args:
@@ -172,8 +165,6 @@ class GSRefiner:
             T_init: (4, 4) initial object-to-camera pose.
             matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the initialiser's PnP
                 inliers (the keypoint term), or None.
-            amodal_mask: (H, W) bool whole-object mask (occluded parts included), or None; with
-                ``cfg.amodal`` the silhouette and edge terms use ``mask | amodal_mask``.
 
         Returns:
             The best pose found, its loss at the finest stage and the number of steps.
@@ -187,12 +178,6 @@ class GSRefiner:
             return RefineResult(T0.copy(), self.name, status="skipped: no query mask", seconds=time.perf_counter() - t0)
         dev = torch.device(self.cfg.device)
         h, w = image.shape[:2]
-        sil = mask
-        if amodal_mask is not None and self.cfg.amodal:
-            amodal_mask = np.asarray(amodal_mask, bool)
-            if amodal_mask.shape != mask.shape:
-                raise ShapeError(f"refiner 'gs': amodal_mask {amodal_mask.shape} does not match the mask {mask.shape}")
-            sil = mask | amodal_mask
         kp = self._keypoints(matches, K, float(max(h, w)))
         c_cam = T0[:3, :3] @ self._center.numpy() + T0[:3, 3]
         C = torch.eye(4, dtype=torch.float64)
@@ -215,10 +200,9 @@ class GSRefiner:
             Kt = torch.as_tensor(Ks, dtype=torch.float32, device=dev)
             tgt = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
             m = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA)
-            ms = m if sil is mask else cv2.resize(sil.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA)
             tgt_t = blur(torch.from_numpy(tgt).to(dev), self.cfg.photometric_blur)
-            m_t = (torch.from_numpy(ms).to(dev), torch.from_numpy(m).to(dev))
-            dist_t = torch.from_numpy(edge_distance_map(ms)).to(dev)
+            m_t = torch.from_numpy(m).to(dev)
+            dist_t = torch.from_numpy(edge_distance_map(m)).to(dev)
             if si == len(self.cfg.sizes) - 1:
                 with torch.no_grad():
                     omega.zero_()

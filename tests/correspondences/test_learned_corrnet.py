@@ -319,26 +319,3 @@ def test_background_photos_are_the_same_in_every_process() -> None:
             "print(hashlib.md5(b''.join(np.ascontiguousarray(_photo(n)).tobytes() for n in TRAIN_PHOTOS)).hexdigest())")
     runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout for _ in range(2)}
     assert len(runs) == 1
-
-
-def test_segment_amodal_completes_a_notched_mask(tmp_path, gaussians, tiny_weights):
-    from pgpose.correspondences.learned import LearnedSegmenter
-    from pgpose.correspondences.learned.model import Prediction
-
-    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
-    seg = LearnedSegmenter()
-    seg.cfg.grabcut = False
-    seg.attach(rec)
-    assert seg.solidity_threshold is not None and 0.5 < seg.solidity_threshold < 1.0  # from the templates
-    prob = np.zeros((32, 32), np.float32)
-    prob[6:26, 4:28] = 1.0
-    seg.model.predict = lambda image, size=None: Prediction(prob, np.zeros((32, 32, 3)), np.zeros((32, 32)), None)
-    image = np.zeros((64, 64, 3), np.uint8)
-    mask, _, amodal = seg.segment_amodal(image)
-    assert amodal is None and mask.any()  # a solid rectangle: nothing to complete
-    prob[14:26, 12:20] = 0.0  # an occluder's notch
-    mask, _, amodal = seg.segment_amodal(image)
-    assert amodal is not None and amodal.sum() > mask.sum() * 1.1 and (amodal | mask).sum() == amodal.sum()
-    seg.cfg.complete_occlusion = False
-    seg.attach(rec)
-    assert seg.segment_amodal(image)[2] is None

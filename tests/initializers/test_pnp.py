@@ -216,23 +216,6 @@ def test_pnp_fits_the_translation_of_a_too_close_solution(toy_record) -> None:
             np.testing.assert_allclose(res.T_cam_obj[:3, 3], close[:3, 3], atol=1e-4)
 
 
-def test_translation_fit_uses_the_amodal_mask_under_occlusion(toy_record) -> None:
-    """A third of the object hidden: the fit against the visible mask moves the object off;
-    with the amodal mask (the whole silhouette) it stays near the truth."""
-    img, mask, K, T = query_view(toy_record, 5, 0.0)
-    ys, xs = np.nonzero(mask)
-    visible = mask.copy()
-    visible[:, int(xs.min() + 0.65 * (xs.max() - xs.min())):] = False
-    close = _moved(T, 0.9, 0.0)
-    errs = {}
-    for amodal in (None, mask):
-        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, flip_hypotheses=False))
-        init.attach(toy_record)
-        init.source = _wrong_source(toy_record, K, close)
-        errs[amodal is not None] = np.linalg.norm(init.initialize(img, K, visible, amodal_mask=amodal).T_cam_obj[:3, 3] - T[:3, 3])
-    assert errs[True] < 0.5 * errs[False]
-
-
 def test_edge_agreement_prefers_the_true_pose(toy_record) -> None:
     from pgpose.initializers.verify import SilhouetteScorer
 

@@ -177,29 +177,3 @@ def test_accepts_matches() -> None:
 
     assert not accepts_matches(Old()) and accepts_matches(Kw())
     assert accepts_matches(GSRefiner()) and accepts_matches(registry.build("refiner", "none"))
-
-
-def test_amodal_mask_keeps_an_occluded_object_in_place(toy_record, scene) -> None:
-    """An occluder hides a third of the object: against the visible mask alone the silhouette
-    pulls the pose off; with the amodal mask (occluded part included) it stays."""
-    img, mask, T_gt = scene
-    ys, xs = np.nonzero(mask)
-    cut = xs.min() + 0.65 * (xs.max() - xs.min())
-    occluder = np.zeros_like(mask)
-    occluder[:, int(cut):] = True
-    occluded = img.copy()
-    occluded[occluder & mask] = (40, 160, 60)
-    visible = mask & ~occluder
-    T0 = _perturb(T_gt, np.array([0.0, 1.0, 0.2]), 4.0, np.array([0.004, 0.0, 0.0]))
-    errs = {}
-    for amodal in (None, mask):
-        ref = registry.build("refiner", "gs", CFG)
-        ref.attach(toy_record)
-        errs[amodal is not None] = _errors(ref.refine(occluded, K, visible, T0, amodal_mask=amodal).T_cam_obj, T_gt)[1]
-    assert errs[True] < 0.004 and errs[True] < 0.5 * errs[False]
-    off = registry.build("refiner", "gs", {**CFG, "amodal": False})
-    off.attach(toy_record)
-    assert _errors(off.refine(occluded, K, visible, T0, amodal_mask=mask).T_cam_obj, T_gt)[1] == pytest.approx(errs[False])
-    with pytest.raises(ShapeError, match="amodal_mask"):
-        off.cfg.amodal = True
-        off.refine(occluded, K, visible, T0, amodal_mask=mask[:-1])

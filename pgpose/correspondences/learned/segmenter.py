@@ -12,7 +12,6 @@ from pgpose.config import cfg_field
 from pgpose.correspondences.learned.model import CorrNetModel
 from pgpose.correspondences.learned.network import DIVISOR
 from pgpose.errors import PgposeError, ShapeError
-from pgpose.segmenters.completion import complete_occlusion, solidity_threshold
 from pgpose.segmenters.grabcut import grabcut_refine
 
 
@@ -29,11 +28,6 @@ class LearnedSegmenterConfig:
     grabcut_fg: float = cfg_field(0.95, "GrabCut seed: probabilities at or above this are certain object")
     grabcut_bg: float = cfg_field(0.3, "GrabCut seed: probabilities at or below this are certain background")
     grabcut_agreement: float = cfg_field(0.5, "keep GrabCut's mask only if its IoU with the thresholded one reaches this")
-    complete_occlusion: bool = cfg_field(True, "give an amodal mask (the convex hull of the visible one) where the "
-                                              "mask is less solid than the object's templates: an occluder cut into it")
-    solidity_margin: float = cfg_field(0.05, "a mask counts as cut when its solidity is this far below the 5th percentile "
-                                             "of the templates' (ablation objects: 10 of 26 occluded frames found, 1 of 94 "
-                                             "unoccluded)")
 
 
 def _check_image(image: np.ndarray, where: str) -> np.ndarray:
@@ -67,24 +61,14 @@ class LearnedSegmenter:
     def __init__(self, cfg: LearnedSegmenterConfig | None = None) -> None:
         self.cfg = cfg or LearnedSegmenterConfig()
         self.model: CorrNetModel | None = None
-        self.solidity_threshold: float | None = None
 
     def attach(self, record: Any) -> None:
-        """Load the record's CorrNet and, for occlusion completion, its templates' solidity.
+        """Load the record's CorrNet.
 
         Raises:
             RecordError: the record was built without the correspondence network.
         """
         self.model = CorrNetModel.from_record(record)
-        self.solidity_threshold = None
-        if self.cfg.complete_occlusion:
-            from pgpose.templates import load_templates
-
-            try:
-                alpha = load_templates(record).alpha
-            except PgposeError:  # no templates and none can be rendered: no completion
-                return
-            self.solidity_threshold = solidity_threshold(alpha > 0.5, self.cfg.solidity_margin)
 
     def _model(self) -> CorrNetModel:
         if self.model is None:
@@ -101,23 +85,6 @@ class LearnedSegmenter:
             ``(mask (H, W) bool, score)``; the score is the mean object probability inside the
             mask (0 when the mask is empty).
         """
-        mask, score, _ = self.segment_amodal(image)
-        return mask, score
-
-    def segment_amodal(self, image: np.ndarray) -> tuple[np.ndarray, float, np.ndarray | None]:
-        """Visible and amodal object masks of a crop around the object.
-
-        The amodal mask (the whole silhouette, the part an occluder hides included) is the
-        convex hull of the visible mask where that is clearly less solid than the object ever
-        is (:mod:`pgpose.segmenters.completion`).
-
-        Args:
-            image: (H, W, 3) uint8 RGB crop.
-
-        Returns:
-            ``(mask, score, amodal)``: as :meth:`segment`, and the (H, W) bool amodal mask, or
-            None where no occlusion was detected (or completion is off).
-        """
         image = _check_image(image, "LearnedSegmenter.segment")
         pred = self._model().predict(image)
         H, W = image.shape[:2]
@@ -126,8 +93,7 @@ class LearnedSegmenter:
         if self.cfg.grabcut and mask.any():
             mask, _ = grabcut_refine(image, prob, self.cfg.threshold, self.cfg.grabcut_fg, self.cfg.grabcut_bg,
                                      min_agreement=self.cfg.grabcut_agreement)
-        amodal = None if self.solidity_threshold is None else complete_occlusion(mask, self.solidity_threshold)
-        return mask, float(prob[mask].mean()) if mask.any() else 0.0, amodal
+        return mask, float(prob[mask].mean()) if mask.any() else 0.0
 
     def localize(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
         """Bounding box of the object in a full camera frame.
