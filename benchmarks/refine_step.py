@@ -80,20 +80,24 @@ def measure(n: int, trials: int, deg: float, cm: float, size: int) -> list[dict]
     model, T = _model(n, 0)
     img, K, mask = _query(model, T, size)
     center = model.means.double().mean(0).numpy()
-    rows, poses = [], {}
+    refiners = {}
     for posed in (False, True):
         ref = GSRefiner(GSRefinerConfig(posed=posed))
         ref.attach_gaussians(model, 0.23, center)
         ref.refine(img, K, mask, T)  # warm-up: numba kernels load from their cache
-        per_step, steps, out = [], 0, []
-        for k in range(trials):
-            r = ref.refine(img, K, mask, _perturbed(T, center, deg, cm, np.random.default_rng(k)))
-            per_step.append(r.seconds / max(r.iterations, 1))
-            steps += r.iterations
-            out.append(r.T_cam_obj)
-        poses[posed] = out
-        rows.append({"gaussians": n, "path": "posed" if posed else "general", "ms_per_step": 1e3 * statistics.median(per_step),
-                     "steps": steps})
+        refiners[posed] = ref
+    per_step = {False: [], True: []}
+    steps = {False: 0, True: 0}
+    poses = {False: [], True: []}
+    for k in range(trials):  # the two paths alternate, so drifts of the machine's speed hit both alike
+        start = _perturbed(T, center, deg, cm, np.random.default_rng(k))
+        for posed in ((False, True) if k % 2 == 0 else (True, False)):
+            r = refiners[posed].refine(img, K, mask, start)
+            per_step[posed].append(r.seconds / max(r.iterations, 1))
+            steps[posed] += r.iterations
+            poses[posed].append(r.T_cam_obj)
+    rows = [{"gaussians": n, "path": "posed" if posed else "general",
+             "ms_per_step": 1e3 * statistics.median(per_step[posed]), "steps": steps[posed]} for posed in (False, True)]
     diff = max(float(np.abs(a - b).max()) for a, b in zip(poses[False], poses[True], strict=True))
     for r in rows:
         r["speed_up"] = rows[0]["ms_per_step"] / r["ms_per_step"]
@@ -104,7 +108,7 @@ def measure(n: int, trials: int, deg: float, cm: float, size: int) -> list[dict]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--gaussians", type=int, nargs="+", default=[4000, 15000], help="scene sizes")
-    ap.add_argument("--trials", type=int, default=4, help="refinements per path and size")
+    ap.add_argument("--trials", type=int, default=8, help="refinements per path and size (the paths alternate)")
     ap.add_argument("--deg", type=float, default=8.0, help="initial rotation error, degrees")
     ap.add_argument("--cm", type=float, default=1.0, help="initial translation error, cm")
     ap.add_argument("--size", type=int, default=160, help="query crop side, px")

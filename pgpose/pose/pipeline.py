@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from pgpose.errors import ShapeError
+from pgpose.errors import ConfigError, ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
 from pgpose.initializers.verify import SilhouetteScorer
@@ -45,7 +45,10 @@ class PosePipeline:
         hypothesis_tolerance: when the initialiser hands on several hypotheses, those whose
             refined loss is within this fraction of the lowest are ranked by edge agreement
             (:meth:`~pgpose.initializers.verify.SilhouetteScorer.orientation`); near-symmetric
-            flips have about the same loss.
+            flips have about the same loss. Used where the initialiser had no correspondences.
+        hypothesis_agreement: where it had, the hypothesis with the lowest
+            ``loss * (1 - hypothesis_agreement * agreement)`` wins, ``agreement`` being the share
+            of the correspondences its *refined* pose explains; 0 falls back to the rule above.
 
     Raises:
         ConfigError / UnknownComponentError: a bad variant, override or query segmenter.
@@ -53,12 +56,15 @@ class PosePipeline:
 
     def __init__(self, record: Any, variant: ResolvedVariant | str = "full", query_segmenter: str = "learned",
                  overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15,
-                 hypothesis_tolerance: float = 0.3) -> None:
+                 hypothesis_tolerance: float = 0.3, hypothesis_agreement: float = 1.0) -> None:
         self.record = record
         self.variant = resolve(variant, list(overrides)) if isinstance(variant, str) else variant
         self.working_size = int(working_size)
         self.margin = float(margin)
         self.hypothesis_tolerance = float(hypothesis_tolerance)
+        self.hypothesis_agreement = float(hypothesis_agreement)
+        if not 0.0 <= self.hypothesis_agreement <= 1.0:
+            raise ConfigError(f"PosePipeline: hypothesis_agreement must be in [0, 1], got {hypothesis_agreement}")
         self._scorer: SilhouetteScorer | None = None
         self.locator = QueryLocator(record, query_segmenter)
         self.initializer = self.variant.build("initializer")
@@ -149,8 +155,10 @@ class PosePipeline:
     def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
 
-        The best is the lowest final loss, or, among the candidates within
-        ``hypothesis_tolerance`` of it, the one whose render's edges agree best with the crop.
+        With correspondences (and ``hypothesis_agreement > 0``) the best is the lowest loss
+        discounted by the share of correspondences the refined pose explains; without, the
+        lowest final loss, or, among the candidates within ``hypothesis_tolerance`` of it, the
+        one whose render's edges agree best with the crop.
         The reported initial pose stays the initialiser's choice; the winning
         :class:`RefineResult` lists every candidate's initialiser, refined loss, refined pose,
         edge agreement (where it was needed) and the share of the initialiser's correspondences
@@ -172,7 +180,10 @@ class PosePipeline:
             scores.append(score)
         losses = np.array([r.loss if np.isfinite(r.loss) else np.inf for r in results])
         k = int(np.argmin(losses))
-        if len(cands) > 1 and mask is not None and np.isfinite(losses[k]):
+        if len(cands) > 1 and init.correspondences is not None and self.hypothesis_agreement > 0:
+            agreement = np.array([s["agreement"] for s in scores])
+            k = int(np.argmin(losses * (1.0 - self.hypothesis_agreement * agreement)))
+        elif len(cands) > 1 and mask is not None and np.isfinite(losses[k]):
             near = [i for i in range(len(cands)) if losses[i] <= losses[k] * (1.0 + self.hypothesis_tolerance)]
             if len(near) > 1:
                 if self._scorer is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pgpose.errors import ConfigError
 from pgpose.pose import PosePipeline, cut, draw_pose, make_crop, mask_bbox, square_window, write_overlay
 from pgpose.pose.toy import render_view
 from pgpose.templates import load_templates
@@ -147,6 +148,12 @@ def test_refined_hypotheses_report_their_pose_and_correspondence_agreement(toy_r
     bad = T.copy()
     bad[:3, 3] += [0.03, 0.0, 0.0]
     init = InitResult(bad, "pnp", alternatives=[InitResult(T, "retrieval")], correspondences=corr)
-    hyps = pipe._refine_best(ci, crop.K, cm, init).info["hypotheses"]
+    ref = pipe._refine_best(ci, crop.K, cm, init)
+    hyps = ref.info["hypotheses"]
     assert hyps[1]["agreement"] == 1.0 and hyps[0]["agreement"] < 0.5
     np.testing.assert_allclose(hyps[1]["T_cam_obj"], T, atol=1e-6)
+    assert ref.info["from"] == "retrieval"  # same loss: the pose the correspondences agree with wins
+    pipe.hypothesis_agreement = 0.0  # the loss alone (a tie: the first)
+    assert pipe._refine_best(ci, crop.K, cm, init).info["from"] == "pnp"
+    with pytest.raises(ConfigError, match="hypothesis_agreement"):
+        PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST, hypothesis_agreement=2.0)
