@@ -182,7 +182,8 @@ class PosePipeline:
         k = int(np.argmin(losses))
         if len(cands) > 1 and init.correspondences is not None and self.hypothesis_agreement > 0:
             agreement = np.array([s["agreement"] for s in scores])
-            k = int(np.argmin(losses * (1.0 - self.hypothesis_agreement * agreement)))
+            discounted = np.where(np.isfinite(losses), losses * (1.0 - self.hypothesis_agreement * agreement), np.inf)
+            k = int(np.argmin(discounted))
         elif len(cands) > 1 and mask is not None and np.isfinite(losses[k]):
             near = [i for i in range(len(cands)) if losses[i] <= losses[k] * (1.0 + self.hypothesis_tolerance)]
             if len(near) > 1:
