@@ -28,6 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import markdown_table, write_results  # noqa: E402
+from pose import perturb  # noqa: E402
 from raster import object_scene  # noqa: E402
 
 
@@ -37,8 +38,7 @@ def _model(n: int, seed: int):
     from pgpose.representations.gaussians import GaussianModel
 
     s = object_scene(n, 128, seed)
-    sh = torch.zeros(n, 4, 3)
-    sh[:, :, :] = s["colors"][:, :4, :]
+    sh = s["colors"][:, :4].clone()  # SH degree 1, as records are
     model = GaussianModel(means=s["means"], quats=s["quats"], log_scales=s["scales"].log(),
                           opacity_logits=torch.logit(s["opacities"].clamp(1e-4, 1 - 1e-4)), sh=sh)
     return model, s["T_cam_world"].double().numpy()
@@ -60,19 +60,6 @@ def _query(model, T: np.ndarray, size: int):
     return img, K, out["alpha"].numpy() > 0.5
 
 
-def _perturbed(T: np.ndarray, center: np.ndarray, deg: float, cm: float, rng: np.random.Generator) -> np.ndarray:
-    import cv2
-
-    axis = rng.normal(size=3)
-    R, _ = cv2.Rodrigues(axis / np.linalg.norm(axis) * np.radians(deg))
-    c = T[:3, :3] @ center + T[:3, 3]
-    d = rng.normal(size=3)
-    out = T.copy()
-    out[:3, :3] = R @ T[:3, :3]
-    out[:3, 3] = R @ (T[:3, 3] - c) + c + d / np.linalg.norm(d) * cm / 100.0
-    return out
-
-
 def measure(n: int, trials: int, deg: float, cm: float, size: int) -> list[dict]:
     """Refine ``trials`` perturbed poses with each path; one row per path."""
     from pgpose.refiners.gs import GSRefiner, GSRefinerConfig
@@ -90,7 +77,7 @@ def measure(n: int, trials: int, deg: float, cm: float, size: int) -> list[dict]
     steps = {False: 0, True: 0}
     poses = {False: [], True: []}
     for k in range(trials):  # the two paths alternate, so drifts of the machine's speed hit both alike
-        start = _perturbed(T, center, deg, cm, np.random.default_rng(k))
+        start = perturb(T, center, deg, cm, np.random.default_rng(k))
         for posed in ((False, True) if k % 2 == 0 else (True, False)):
             r = refiners[posed].refine(img, K, mask, start)
             per_step[posed].append(r.seconds / max(r.iterations, 1))
