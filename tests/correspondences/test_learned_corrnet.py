@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from itertools import product
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -20,7 +21,13 @@ from pgpose.correspondences.learned import (
     train_corrnet,
 )
 from pgpose.correspondences.learned.augment import background_pool, make_batch, relight
-from pgpose.correspondences.learned.bank import render_bank, sample_views
+from pgpose.correspondences.learned.bank import (
+    concat_banks,
+    reference_bank,
+    reference_crop_views,
+    render_bank,
+    sample_views,
+)
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets
 from pgpose.correspondences.learned.symmetry import axis_rotations, symmetric_targets, symmetry_axis
 from pgpose.errors import ConfigError, RecordError, ShapeError
@@ -111,6 +118,69 @@ def test_bank_targets_consistent(bank):
         uv = uv[:, :2] / uv[:, 2:]
         err = np.abs(uv - np.stack([jj + 0.5, ii + 0.5], 1))
         assert np.median(err) < 0.05 and err.max() < 0.1
+
+
+def _reference_frames(gaussians, n=3, size=96):
+    """Renders of the box at reference poses, standing in for real frames (image, mask, K, T)."""
+    K = np.array([[300.0, 0.0, size / 2 + 3], [0.0, 300.0, size / 2 - 2], [0.0, 0.0, 1.0]])
+    T = ref_poses()[:n]
+    b = render_bank(gaussians, BOX, np.repeat(K[None], n, 0), T, size)
+    return list(b.rgb), [a > 127 for a in b.alpha], np.repeat(K[None], n, 0), T
+
+
+def test_reference_crops_line_up_with_their_renders(gaussians):
+    images, masks, K, T = _reference_frames(gaussians)
+    b = reference_bank(gaussians, BOX, images, masks, K, T, 2, 64, np.random.default_rng(0), roll_deg=30.0)
+    r = render_bank(gaussians, BOX, b.K.astype(np.float64), b.T.astype(np.float64), 64)
+    assert len(b) == 6 and b.rgb.shape == (6, 64, 64, 3)
+    # the warped frame is the render at the crop's (K', T'): same silhouette, same colours
+    for k in range(len(b)):
+        inside = r.alpha[k] > 250
+        a, c = b.alpha[k] > 127, r.alpha[k] > 127
+        assert (a & c).sum() / (a | c).sum() > 0.88  # small crops: the two soft borders lose about a pixel
+        diff = np.abs(b.rgb[k].astype(int) - r.rgb[k].astype(int))[cv2_erode(inside)]
+        assert np.median(diff) < 8
+    # alpha never exceeds the rendered one, so no coordinate target lies where the Gaussians see nothing
+    assert np.all(b.alpha <= r.alpha)
+    np.testing.assert_allclose(b.coords.astype(np.float32), r.coords.astype(np.float32), atol=2e-3)  # K stored as float32
+
+
+def cv2_erode(m):
+    return cv2.erode(m.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+
+
+def test_reference_crop_views_are_rolled_cameras():
+    K = np.array([[300.0, 0.0, 50.0], [0.0, 300.0, 45.0], [0.0, 0.0, 1.0]])
+    T = ref_poses()[5]
+    H, Kn, Tn = reference_crop_views(K, T, BOX, 4, 64, np.random.default_rng(1), roll_deg=20.0)
+    X = BOX @ T[:3, :3].T + T[:3, 3]
+    for k in range(4):
+        a = X @ K.T
+        a = a / a[:, 2:]
+        moved = a @ H[k].T
+        moved = moved[:, :2] / moved[:, 2:]
+        b = (BOX @ Tn[k][:3, :3].T + Tn[k][:3, 3]) @ Kn[k].T
+        np.testing.assert_allclose(moved, b[:, :2] / b[:, 2:], atol=1e-9)
+        side = np.ptp(b[:, :2] / b[:, 2:], axis=0).max()
+        assert 0.45 * 64 < side < 0.95 * 64
+        np.testing.assert_allclose(Tn[k][:3, :3] @ Tn[k][:3, :3].T, np.eye(3), atol=1e-12)
+
+
+def test_reference_bank_checks_and_concat(gaussians, bank):
+    images, masks, K, T = _reference_frames(gaussians, n=2)
+    with pytest.raises(ShapeError, match="2 images, 1 masks"):
+        reference_bank(gaussians, BOX, images, masks[:1], K, T, 1, 32, np.random.default_rng(0))
+    with pytest.raises(ShapeError, match="mask 0"):
+        reference_bank(gaussians, BOX, images, [m[:10] for m in masks], K, T, 1, 64, np.random.default_rng(0))
+    both = concat_banks(bank, bank)
+    assert len(both) == 2 * len(bank) and np.array_equal(both.coords[len(bank):], bank.coords)
+
+
+def test_training_with_reference_crops(gaussians):
+    images, masks, K, T = _reference_frames(gaussians, n=2, size=48)
+    cfg = CorrNetConfig(**{**TINY.__dict__, "reference_crops": 2})
+    _, stats = train_corrnet(gaussians, BOX, T, False, cfg, seed=0, references=(images, masks, K))
+    assert stats["reference_entries"] == 4 and stats["bank_entries"] == TINY.bank_views + 4
 
 
 def test_views_fill_the_crop(gaussians):

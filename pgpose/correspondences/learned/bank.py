@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import cv2
 import numpy as np
 import torch
 
@@ -206,3 +207,108 @@ def render_bank(gaussians: GaussianModel, box3d: np.ndarray, K: np.ndarray, T: n
             if progress is not None:
                 progress(k + 1, n)
     return RenderBank(rgb, alpha, coords, normals, np.asarray(K, np.float32), np.asarray(T, np.float32))
+
+
+def reference_crop_views(K: np.ndarray, T: np.ndarray, box3d: np.ndarray, n: int, size: int,
+                         rng: np.random.Generator, *, roll_deg: float = 15.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Jittered crops of one reference frame, as exact pinhole views of the same camera.
+
+    A crop with an in-plane rotation, a scale and an offset is the image of the reference
+    camera rolled about its optical axis with new intrinsics, so it is related to the frame by
+    the homography ``H = K' R K^-1`` (exact for every depth): the targets rendered at
+    ``(K', R T)`` line up with the warped frame pixel for pixel. The object fills 50-90 % of the
+    crop side, centred within the same jitter as :func:`sample_views`.
+
+    Args:
+        K: (3, 3) intrinsics of the reference frame (continuous pixel convention).
+        T: (4, 4) its ``T_cam_obj``.
+        box3d: (8, 3) object box corners.
+        n: crops to draw.
+        size: crop side in pixels.
+        rng: random generator.
+        roll_deg: in-plane rotation drawn uniformly in ``[-roll_deg, roll_deg]``.
+
+    Returns:
+        ``(H (n, 3, 3), K' (n, 3, 3), T' (n, 4, 4))``: frame-to-crop homographies (continuous
+        convention), the crops' intrinsics (square pixels) and poses.
+    """
+    K = np.asarray(K, np.float64)
+    T = np.asarray(T, np.float64)
+    pc = np.asarray(box3d, np.float64) @ T[:3, :3].T + T[:3, 3]
+    f = 0.5 * (K[0, 0] + K[1, 1])
+    Hs, Ks, Ts = np.zeros((n, 3, 3)), np.zeros((n, 3, 3)), np.zeros((n, 4, 4))
+    for k in range(n):
+        a = math.radians(rng.uniform(-roll_deg, roll_deg))
+        R = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        rc = pc @ R.T
+        uv = f * rc[:, :2] / rc[:, 2:3]  # rolled camera, unit principal point offset, focal f
+        lo, hi = uv.min(0), uv.max(0)
+        side = float(max(hi - lo)) / rng.uniform(0.5, 0.9)
+        shift = rng.uniform(-0.08, 0.08, 2) if rng.random() > 0.1 else rng.uniform(-0.3, 0.3, 2)
+        c = (lo + hi) / 2 + shift * side
+        s = size / side
+        Kn = np.array([[f * s, 0, size / 2 - c[0] * s], [0, f * s, size / 2 - c[1] * s], [0, 0, 1]])
+        Tn = T.copy()
+        Tn[:3, :3] = R @ T[:3, :3]
+        Tn[:3, 3] = R @ T[:3, 3]
+        Hs[k], Ks[k], Ts[k] = Kn @ R @ np.linalg.inv(K), Kn, Tn
+    return Hs, Ks, Ts
+
+
+def reference_bank(gaussians: GaussianModel, box3d: np.ndarray, images: list[np.ndarray], masks: list[np.ndarray],
+                   K: np.ndarray, T: np.ndarray, per_frame: int, size: int, rng: np.random.Generator, *,
+                   roll_deg: float = 15.0, backend: str = "cpu", progress=None) -> RenderBank:
+    """Bank entries cut from the real reference frames, with targets rendered from the Gaussians.
+
+    Renders carry the record's baked, slightly blurred appearance; the reference frames carry the
+    object's real shading, edges and fine texture. Each frame gives ``per_frame`` jittered crops
+    (:func:`reference_crop_views`); the entry's colour is the warped frame, its alpha the warped
+    reference mask times the rendered alpha (so no target lies where the Gaussians see nothing),
+    its coordinates and normals those rendered at the crop's pose.
+
+    Args:
+        gaussians: the record's Gaussians.
+        box3d: (8, 3) object box corners.
+        images: V reference frames, (H, W, 3) uint8 RGB.
+        masks: V reference masks, (H, W) bool.
+        K: (V, 3, 3) their intrinsics.
+        T: (V, 4, 4) their poses.
+        per_frame: crops per frame.
+        size: crop side in pixels.
+        rng: random generator.
+        roll_deg: in-plane rotation range of the crops.
+        backend: rasterizer backend.
+        progress: optional ``(step, total)`` callback.
+
+    Returns:
+        A :class:`RenderBank` of ``V * per_frame`` entries.
+
+    Raises:
+        ShapeError: lists of different lengths, or a mask that does not match its image.
+    """
+    if not (len(images) == len(masks) == len(K) == len(T)):
+        raise ShapeError(f"reference_bank: {len(images)} images, {len(masks)} masks, {len(K)} K and {len(T)} poses")
+    views = [reference_crop_views(K[v], T[v], box3d, per_frame, size, rng, roll_deg=roll_deg) for v in range(len(images))]
+    Hs = np.concatenate([v[0] for v in views]) if views else np.zeros((0, 3, 3))
+    Ks = np.concatenate([v[1] for v in views]) if views else np.zeros((0, 3, 3))
+    Ts = np.concatenate([v[2] for v in views]) if views else np.zeros((0, 4, 4))
+    bank = render_bank(gaussians, box3d, Ks, Ts, size, backend=backend, progress=progress)
+    half = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])  # OpenCV pixel -> continuous
+    for k in range(len(Hs)):
+        v = k // per_frame
+        img, m = np.asarray(images[v]), np.asarray(masks[v], bool)
+        if m.shape != img.shape[:2]:
+            raise ShapeError(f"reference_bank: mask {v} of shape {m.shape} does not match its image {img.shape[:2]}")
+        Hcv = np.linalg.inv(half) @ Hs[k] @ half
+        scale = Ks[k][0, 0] / (0.5 * (K[v][0, 0] + K[v][1, 1]))
+        if scale < 0.9:  # pre-filter against aliasing when the crop shrinks the frame
+            img = cv2.GaussianBlur(img, (0, 0), 0.5 * math.sqrt(1.0 / scale**2 - 1.0))
+        bank.rgb[k] = cv2.warpPerspective(img, Hcv, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        mw = cv2.warpPerspective(m.astype(np.float32), Hcv, (size, size), flags=cv2.INTER_LINEAR)
+        bank.alpha[k] = (np.minimum(mw, bank.alpha[k] / 255.0) * 255 + 0.5).astype(np.uint8)
+    return bank
+
+
+def concat_banks(*banks: RenderBank) -> RenderBank:
+    """One bank holding the entries of every bank in order."""
+    return RenderBank(*(np.concatenate([getattr(b, f) for b in banks]) for f in ("rgb", "alpha", "coords", "normals", "K", "T")))

@@ -14,6 +14,8 @@ class CorrNetConfig:
     size: int = cfg_field(128, "network input side in pixels (multiple of 16); crops are resized to it")
     width: int = cfg_field(16, "U-Net channels at the first level (16 -> ~0.39M parameters, 24 -> ~0.87M)")
     bank_views: int = cfg_field(400, "poses pre-rendered from the Gaussians (rgb, alpha, coordinates, normals)")
+    reference_crops: int = cfg_field(4, "jittered crops cut from each real reference frame into the bank, with targets "
+                                        "rendered from the Gaussians (0: renders only)")
     pool_size: int = cfg_field(256, "background tiles (bundled photos + procedural textures)")
     iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores)")
     batch_size: int = cfg_field(16, "crops per iteration")

@@ -12,7 +12,13 @@ import torch
 
 from pgpose import config as _config
 from pgpose.correspondences.learned.augment import background_pool, make_batch
-from pgpose.correspondences.learned.bank import RenderBank, render_bank, sample_views
+from pgpose.correspondences.learned.bank import (
+    RenderBank,
+    concat_banks,
+    reference_bank,
+    render_bank,
+    sample_views,
+)
 from pgpose.correspondences.learned.config import CorrNetConfig
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
@@ -48,6 +54,7 @@ def train_corrnet(
     seed: int = 0,
     progress: Callable[[int, int, dict[str, Any]], None] | None = None,
     bank: RenderBank | None = None,
+    references: tuple[list[np.ndarray], list[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Synthesise training crops from the Gaussians and train CorrNet.
 
@@ -61,6 +68,9 @@ def train_corrnet(
             ``cfg.precision`` -> same weights).
         progress: ``(step, total, logs)`` callback; steps count bank renders then iterations.
         bank: a pre-rendered bank to reuse (else rendered here).
+        references: ``(images, masks, K (V, 3, 3))`` of the real reference frames, whose poses
+            are ``ref_poses``: ``cfg.reference_crops`` jittered crops of each join a bank
+            rendered here (:func:`~.bank.reference_bank`).
 
     Returns:
         ``(weights, stats)``: the ``corrnet.pt`` content (state dict, config, normalisation,
@@ -72,7 +82,8 @@ def train_corrnet(
     centre, extent = box_frame(box3d)
     half = extent / 2
     axis = symmetry_axis(box3d) if symmetric else -1
-    total = (0 if bank is not None else cfg.bank_views) + cfg.iterations
+    n_ref = len(references[0]) * cfg.reference_crops if references is not None and bank is None else 0
+    total = (0 if bank is not None else cfg.bank_views + n_ref) + cfg.iterations
     t_start = time.perf_counter()
     threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
@@ -85,6 +96,14 @@ def train_corrnet(
                                     roll_deg=cfg.roll_deg, small_fraction=cfg.small_fraction)
                 bank = render_bank(gaussians, box3d, K, T, cfg.size, backend=cfg.backend,
                                    progress=(lambda k, n: progress(k, total, {"phase": "render"})) if progress else None)
+                if n_ref:
+                    images, masks, Kr = references
+                    real = reference_bank(gaussians, box3d, images, masks, np.asarray(Kr, np.float64), ref_poses,
+                                          cfg.reference_crops, cfg.size, np.random.default_rng([seed, 22]),
+                                          roll_deg=cfg.roll_deg, backend=cfg.backend,
+                                          progress=(lambda k, n: progress(cfg.bank_views + k, total, {"phase": "crops"}))
+                                          if progress else None)
+                    bank = concat_banks(bank, real)
             t_bank = time.perf_counter() - t_start
             torch.set_num_threads(cfg.threads)  # the rasterizer's numba/OpenMP pool may have changed it
             pool = background_pool(cfg.size, cfg.pool_size, rng)
@@ -152,5 +171,7 @@ def train_corrnet(
         "val_coord_l1": float(vl1),
         "stopped_early": it < cfg.iterations,
         "precision": precision,
+        "bank_entries": len(bank),
+        "reference_entries": n_ref,
     }
     return weights, stats
