@@ -17,6 +17,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import cv2
 import numpy as np
 
 from pgpose.errors import ConfigError, ShapeError
@@ -27,6 +28,7 @@ from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
 from pgpose.refiners.base import accepts_matches
+from pgpose.segmenters.grabcut import grabcut_with_silhouette, mask_iou
 from pgpose.types import check_K
 from pgpose.variants import ResolvedVariant, resolve
 
@@ -49,6 +51,11 @@ class PosePipeline:
         hypothesis_agreement: where it had, the hypothesis with the lowest
             ``loss * (1 - hypothesis_agreement * agreement)`` wins, ``agreement`` being the share
             of the correspondences its *refined* pose explains; 0 falls back to the rule above.
+        mask_rounds: where the pipeline segmented the query itself (no mask given), re-segment
+            the crop this many times after the refinement with the object's silhouette rendered
+            at the refined pose as the prior
+            (:func:`~pgpose.segmenters.grabcut.grabcut_with_silhouette`), and refine the chosen
+            pose again against the new mask; 0: the first mask stands. A given mask is trusted.
 
     Raises:
         ConfigError / UnknownComponentError: a bad variant, override or query segmenter.
@@ -56,7 +63,7 @@ class PosePipeline:
 
     def __init__(self, record: Any, variant: ResolvedVariant | str = "full", query_segmenter: str = "learned",
                  overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15,
-                 hypothesis_tolerance: float = 0.3, hypothesis_agreement: float = 1.0) -> None:
+                 hypothesis_tolerance: float = 0.3, hypothesis_agreement: float = 1.0, mask_rounds: int = 1) -> None:
         self.record = record
         self.variant = resolve(variant, list(overrides)) if isinstance(variant, str) else variant
         self.working_size = int(working_size)
@@ -65,6 +72,9 @@ class PosePipeline:
         self.hypothesis_agreement = float(hypothesis_agreement)
         if not 0.0 <= self.hypothesis_agreement <= 1.0:
             raise ConfigError(f"PosePipeline: hypothesis_agreement must be in [0, 1], got {hypothesis_agreement}")
+        self.mask_rounds = int(mask_rounds)
+        if self.mask_rounds < 0:
+            raise ConfigError(f"PosePipeline: mask_rounds must be >= 0, got {mask_rounds}")
         self._scorer: SilhouetteScorer | None = None
         self.locator = QueryLocator(record, query_segmenter)
         self.initializer = self.variant.build("initializer")
@@ -146,11 +156,49 @@ class PosePipeline:
 
         t = time.perf_counter()
         ref = self._refine_best(crop_img, crop.K, crop_mask, init)
+        if self.mask_rounds and mask is None and crop_mask is not None and ref.name != "none":
+            ref = self._mask_rounds(crop_img, crop.K, crop_mask, init, ref)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
                     refiner=ref.summary(), bbox=crop.bbox)
+
+    def _silhouette_scorer(self) -> SilhouetteScorer:
+        if self._scorer is None:
+            self._scorer = SilhouetteScorer(size=self.working_size)
+            self._scorer.attach(self.record.gaussians)
+        return self._scorer
+
+    def _mask_rounds(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any, ref: Any) -> Any:
+        """Re-segment with the refined pose's silhouette and refine again (``mask_rounds`` times).
+
+        Each round's GrabCut mask and IoU with the previous mask go into ``info["mask_rounds"]``;
+        a round whose GrabCut did not run or disagreed ends the rounds.
+        """
+        rounds = []
+        for _ in range(self.mask_rounds):
+            out, small = self._silhouette_scorer()._render(ref.T_cam_obj, K, mask)
+            if out is None:
+                break
+            sil = cv2.resize((out["alpha"].numpy() > 0.5).astype(np.uint8), mask.shape[::-1],
+                             interpolation=cv2.INTER_NEAREST).astype(bool)
+            new, ok = grabcut_with_silhouette(image, mask, sil)
+            rounds.append({"changed": bool(ok), "iou_with_previous": round(mask_iou(new, mask), 4)})
+            if not ok:
+                break
+            mask = new
+            src = next((c for c in [init, *init.alternatives] if c.name == ref.info.get("from")), init)
+            extra = {"matches": src.matches} if self._refiner_takes_matches and src.matches is not None else {}
+            again = self.refiner.refine(image, K, mask, ref.T_cam_obj, **extra)
+            again.info = {**ref.info, **again.info}
+            again.initial_loss = ref.initial_loss
+            again.iterations += ref.iterations
+            again.seconds += ref.seconds
+            ref = again
+        if rounds:
+            ref.info = {**ref.info, "mask_rounds": rounds}
+        return ref
 
     def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
@@ -187,11 +235,8 @@ class PosePipeline:
         elif len(cands) > 1 and mask is not None and np.isfinite(losses[k]):
             near = [i for i in range(len(cands)) if losses[i] <= losses[k] * (1.0 + self.hypothesis_tolerance)]
             if len(near) > 1:
-                if self._scorer is None:
-                    self._scorer = SilhouetteScorer(size=128)
-                    self._scorer.attach(self.record.gaussians)
                 for i in near:
-                    scores[i]["edges"] = round(self._scorer.orientation(results[i].T_cam_obj, K, image, mask), 4)
+                    scores[i]["edges"] = round(self._silhouette_scorer().orientation(results[i].T_cam_obj, K, image, mask), 4)
                 k = max(near, key=lambda i: scores[i]["edges"])
         best = results[k]
         best.info = {**best.info, "from": cands[k].name}

@@ -29,7 +29,8 @@ class RefineResult:
         status: ``"ok"`` or why the pose was returned unchanged.
         info: per-term losses and per-stage iteration counts; when the pipeline refined several
             hypotheses, ``from`` (the winner's initial hypothesis) and ``hypotheses`` (each one's
-            loss and edge agreement), which :meth:`summary` reports too.
+            loss and edge agreement), and ``mask_rounds`` (whether each re-segmentation with the
+            refined silhouette changed the mask), which :meth:`summary` reports too.
     """
 
     T_cam_obj: np.ndarray
@@ -48,7 +49,7 @@ class RefineResult:
 
         out = {"name": self.name, "final_loss": num(self.loss), "initial_loss": num(self.initial_loss),
                "iterations": int(self.iterations), "seconds": round(float(self.seconds), 4), "status": self.status}
-        for key in ("from", "hypotheses"):  # set by PosePipeline when it refined several hypotheses
+        for key in ("from", "hypotheses", "mask_rounds"):  # set by PosePipeline (several hypotheses, mask rounds)
             if key in self.info:
                 out[key] = self.info[key]
         return out

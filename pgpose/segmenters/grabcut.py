@@ -13,6 +13,11 @@ low-texture object on a cluttered background needs. The probability map seeds th
 GrabCut sometimes floods a crop whose background has the object's colours; the result is
 kept only when it agrees with the thresholded probability map (IoU ``>= min_agreement``),
 else the thresholded map is returned.
+
+Once a pose is estimated, :func:`grabcut_with_silhouette` segments the crop again with the
+object's rendered silhouette as the prior instead of the probabilities: whatever lies farther
+than a few pixels outside it is background, which removes a bleed that the probabilities
+carried (the pose pipeline's mask rounds).
 """
 
 from __future__ import annotations
@@ -39,6 +44,23 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection over union of two boolean masks (0 when both are empty)."""
     union = int((a | b).sum())
     return float((a & b).sum()) / union if union else 0.0
+
+
+def _run_grabcut(image: np.ndarray, labels: np.ndarray, fallback: np.ndarray, iterations: int, min_agreement: float,
+                 seed: int) -> tuple[np.ndarray, bool]:
+    """GrabCut from initial ``labels`` (modified in place); the largest object component, or
+    ``(fallback, False)`` when GrabCut fails or its mask's IoU with ``fallback`` is below
+    ``min_agreement``."""
+    cv2.setRNGSeed(seed)
+    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    try:
+        cv2.grabCut(np.ascontiguousarray(image), labels, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
+    except cv2.error:
+        return fallback, False
+    out = largest_component((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD))
+    if mask_iou(out, fallback) < min_agreement:
+        return fallback, False
+    return out, True
 
 
 def grabcut_refine(
@@ -87,13 +109,48 @@ def grabcut_refine(
     is_fg = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
     if not is_fg.any() or is_fg.all():
         return base, False
-    cv2.setRNGSeed(seed)
-    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
-    try:
-        cv2.grabCut(np.ascontiguousarray(image), labels, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
-    except cv2.error:
-        return base, False
-    out = largest_component((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD))
-    if mask_iou(out, base) < min_agreement:
-        return base, False
-    return out, True
+    return _run_grabcut(image, labels, base, iterations, min_agreement, seed)
+
+
+def grabcut_with_silhouette(image: np.ndarray, mask: np.ndarray, silhouette: np.ndarray, band: int = 4,
+                            iterations: int = 3, min_agreement: float = 0.5, seed: int = 0) -> tuple[np.ndarray, bool]:
+    """Re-segment a crop with the object's rendered silhouette at an estimated pose as the prior.
+
+    Labels: farther than ``band`` pixels outside the silhouette is certain background (a mask
+    that bled into the background loses the bleed); inside both the mask and the silhouette,
+    eroded by ``band``, certain object; the rest of the band, and whatever mask or silhouette
+    claim, probable object, so colour decides where the two disagree near the contour (an
+    occluder over the object, a dark edge the mask missed).
+
+    Args:
+        image: (H, W, 3) uint8 RGB crop.
+        mask: (H, W) bool current object mask.
+        silhouette: (H, W) bool rendered silhouette at the estimated pose.
+        band: width in pixels of the uncertain band around the silhouette.
+        iterations: GrabCut iterations.
+        min_agreement: keep GrabCut's mask only if its IoU with ``mask`` reaches this.
+        seed: OpenCV RNG seed.
+
+    Returns:
+        ``(mask, refined)``: the new mask and whether it is GrabCut's (False: ``mask`` as given,
+        because GrabCut could not run or disagreed with it).
+
+    Raises:
+        ShapeError: image, mask and silhouette do not match.
+    """
+    image, mask, sil = np.asarray(image), np.asarray(mask, bool), np.asarray(silhouette, bool)
+    if image.ndim != 3 or image.shape[2] != 3 or mask.shape != image.shape[:2] or sil.shape != mask.shape:
+        raise ShapeError(f"grabcut_with_silhouette: expected an (H, W, 3) image with (H, W) mask and silhouette, "
+                         f"got {image.shape}, {mask.shape} and {sil.shape}")
+    if not sil.any() or not mask.any():
+        return mask, False
+    k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
+    near = cv2.dilate(sil.astype(np.uint8), k) > 0
+    core = cv2.erode((sil & mask).astype(np.uint8), k) > 0
+    labels = np.full(mask.shape, cv2.GC_BGD, np.uint8)
+    labels[near] = cv2.GC_PR_BGD
+    labels[near & (mask | sil)] = cv2.GC_PR_FGD
+    labels[core] = cv2.GC_FGD
+    if not core.any():
+        return mask, False
+    return _run_grabcut(image, labels, mask, iterations, min_agreement, seed)

@@ -157,3 +157,23 @@ def test_refined_hypotheses_report_their_pose_and_correspondence_agreement(toy_r
     assert pipe._refine_best(ci, crop.K, cm, init).info["from"] == "pnp"
     with pytest.raises(ConfigError, match="hypothesis_agreement"):
         PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST, hypothesis_agreement=2.0)
+
+
+def test_mask_round_resegments_with_the_refined_silhouette(toy_record, frame) -> None:
+    img, mask, K, T = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    ci, cm = cut(img, crop), cut(mask, crop)
+    bled = cm.copy()
+    ys, xs = np.nonzero(cm)
+    bled[ys.max() - 3:ys.max() + 15, max(xs.min() - 20, 0):xs.max()] = True  # the mask runs into the background
+    init = pipe.initializer.initialize(ci, crop.K, bled)
+    first = pipe._refine_best(ci, crop.K, bled, init)
+    ref = pipe._mask_rounds(ci, crop.K, bled, init, first)
+    rounds = ref.summary()["mask_rounds"]
+    assert len(rounds) == 1 and rounds[0]["changed"] and rounds[0]["iou_with_previous"] < 0.95
+    assert ref.iterations > first.iterations and ref.seconds > first.seconds  # both refinements counted
+    # a mask given by the caller is trusted: no rounds
+    assert "mask_rounds" not in pipe.estimate(img, K, mask).to_dict()["refiner"]
+    with pytest.raises(ConfigError, match="mask_rounds"):
+        PosePipeline(toy_record, "full", mask_rounds=-1)

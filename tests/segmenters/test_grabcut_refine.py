@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pgpose.errors import ShapeError
-from pgpose.segmenters.grabcut import grabcut_refine, largest_component, mask_iou
+from pgpose.segmenters.grabcut import grabcut_refine, grabcut_with_silhouette, largest_component, mask_iou
 
 
 def _scene(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -57,3 +57,33 @@ def test_largest_component_and_iou() -> None:
     assert big.sum() == 16 and not big[1, 1]
     assert mask_iou(big, m) == pytest.approx(16 / 20)
     assert mask_iou(np.zeros_like(m), np.zeros_like(m)) == 0.0
+
+
+def test_silhouette_prior_cuts_a_bleed_far_from_the_render() -> None:
+    img, true = _scene()
+    bled = true.copy()
+    bled[60:90, 55:90] = True  # the mask ran into the background far from the object
+    bled = largest_component(bled)
+    new, refined = grabcut_with_silhouette(img, bled, true, band=3)
+    assert refined
+    assert mask_iou(new, true) > 0.9 > mask_iou(bled, true) + 0.1
+
+
+def test_silhouette_prior_keeps_an_occluder_out() -> None:
+    img, true = _scene()
+    occ = np.zeros_like(true)
+    occ[40:60, 20:45] = True
+    img[occ] = (30, 200, 40)  # a green occluder over part of the object
+    visible = true & ~occ
+    new, refined = grabcut_with_silhouette(img, visible, true, band=3)
+    assert refined
+    assert mask_iou(new, visible) > 0.9 and not (new & occ).sum() > 0.1 * occ.sum()
+
+
+def test_silhouette_prior_edge_cases() -> None:
+    img, true = _scene()
+    empty = np.zeros_like(true)
+    mask, refined = grabcut_with_silhouette(img, true, empty)
+    assert not refined and np.array_equal(mask, true)
+    with pytest.raises(ShapeError, match="silhouette"):
+        grabcut_with_silhouette(img, true, empty[:10])
