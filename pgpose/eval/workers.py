@@ -142,12 +142,22 @@ class FramePool:
                     result = f.result()
                     yield pending.pop(f), result
         except BrokenProcessPool:
+            self._kill_workers()
             raise EstimationError(
                 "a frame-estimation worker process died (killed or out of memory); the finished frames are kept: "
                 "run the same command again, with --workers 1 to estimate in this process") from None
 
+    def _kill_workers(self) -> None:
+        """Kill the worker processes still alive. A broken pool may have spawned a replacement
+        after a worker died; left alive, it waits for jobs forever and ``shutdown`` waits for it."""
+        for p in list((getattr(self._pool, "_processes", None) or {}).values()):
+            if p.is_alive():
+                p.kill()
+
     def close(self) -> None:
         """Stop the workers (pending jobs are cancelled)."""
+        if getattr(self._pool, "_broken", False):
+            self._kill_workers()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self) -> FramePool:

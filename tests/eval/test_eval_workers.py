@@ -46,6 +46,7 @@ def test_worker_counts():
 def test_a_dead_worker_is_a_clear_error(tiny_object):
     import os
     import signal
+    import time
 
     from pgpose.data.onepose import read_object
     from pgpose.errors import EstimationError
@@ -53,7 +54,8 @@ def test_a_dead_worker_is_a_clear_error(tiny_object):
 
     frame = read_object(tiny_object).tests[0].frames[0]
     with FramePool(2) as pool:
-        pool._pool.submit(int, 0).result()  # start the workers
+        for f in [pool._pool.submit(time.sleep, 0.3) for _ in range(2)]:  # start both workers
+            f.result()
         for pid in list(pool._pool._processes):
             os.kill(pid, signal.SIGKILL)
         with pytest.raises(EstimationError, match="worker process died"):
