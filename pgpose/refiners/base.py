@@ -55,10 +55,15 @@ class RefineResult:
         return out
 
 
-def accepts_matches(refiner: Any) -> bool:
-    """Whether ``refiner.refine`` takes the ``matches`` keyword (plugins written without it work)."""
+def accepts_keyword(refiner: Any, name: str) -> bool:
+    """Whether ``refiner.refine`` takes the keyword ``name`` (plugins written without it work)."""
     try:
         params = inspect.signature(refiner.refine).parameters
     except (TypeError, ValueError):
         return False
-    return "matches" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
+def accepts_matches(refiner: Any) -> bool:
+    """Whether ``refiner.refine`` takes the ``matches`` keyword (plugins written without it work)."""
+    return accepts_keyword(refiner, "matches")

@@ -57,6 +57,9 @@ class GSRefinerConfig:
     sizes: list[int] = cfg_field([96, 128], "render sizes (longer crop side, px) of the coarse-to-fine stages (at 64 px "
                                             "quick-profile Gaussians render too large and bias the depth)")
     iterations: list[int] = cfg_field([40, 25], "maximum Adam steps per stage")
+    again_sizes: list[int] = cfg_field([128], "render sizes of a refinement that starts from a refined pose (the "
+                                             "pipeline's mask rounds: only the fine stage)")
+    again_iterations: list[int] = cfg_field([20], "maximum Adam steps per stage of such a refinement")
     lr_rotation: float = cfg_field(0.02, "Adam learning rate of the rotation increment (radians)")
     lr_translation: float = cfg_field(0.01, "Adam learning rate of the translation increment (object diameters)")
     silhouette_weight: float = cfg_field(1.0, "weight of the silhouette (dice) term")
@@ -80,10 +83,13 @@ class GSRefinerConfig:
         """Raise :class:`ConfigError` for inconsistent values."""
         if len(self.sizes) != len(self.iterations) or not self.sizes:
             raise ConfigError(f"refiner 'gs': sizes {self.sizes} and iterations {self.iterations} need the same, non-zero length")
+        if len(self.again_sizes) != len(self.again_iterations) or not self.again_sizes:
+            raise ConfigError(f"refiner 'gs': again_sizes {self.again_sizes} and again_iterations "
+                              f"{self.again_iterations} need the same, non-zero length")
         if self.keypoint_weight < 0:
             raise ConfigError(f"refiner 'gs': keypoint_weight must be >= 0, got {self.keypoint_weight}")
-        if min(self.sizes) < 8:
-            raise ConfigError(f"refiner 'gs': render sizes must be >= 8 px, got {self.sizes}")
+        if min(self.sizes + self.again_sizes) < 8:
+            raise ConfigError(f"refiner 'gs': render sizes must be >= 8 px, got {self.sizes} and {self.again_sizes}")
 
 
 @register("refiner", "gs", config=GSRefinerConfig)
@@ -144,18 +150,24 @@ class GSRefiner:
         return torch.from_numpy(K.copy()), torch.from_numpy(p2), torch.from_numpy(p3), float(side)
 
     def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
-               matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
-        """Refine ``T_init`` against a query crop (see :meth:`_refine`; runs with ``cfg.threads``)."""
+               matches: tuple[np.ndarray, np.ndarray] | None = None, again: bool = False) -> RefineResult:
+        """Refine ``T_init`` against a query crop (see :meth:`_refine`; runs with ``cfg.threads``).
+
+        ``again``: ``T_init`` is itself a refined pose (a new mask came after it), so only the
+        ``again_sizes`` / ``again_iterations`` stages run.
+        """
         before = torch.get_num_threads()
         if self.cfg.threads > 0:
             torch.set_num_threads(self.cfg.threads)
+        stages = (self.cfg.again_sizes, self.cfg.again_iterations) if again else (self.cfg.sizes, self.cfg.iterations)
         try:
-            return self._refine(image, K, mask, T_init, matches)
+            return self._refine(image, K, mask, T_init, matches, stages)
         finally:
             torch.set_num_threads(before)
 
     def _refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
-                matches: tuple[np.ndarray, np.ndarray] | None = None) -> RefineResult:
+                matches: tuple[np.ndarray, np.ndarray] | None = None,
+                stages: tuple[list[int], list[int]] | None = None) -> RefineResult:
         """Refine ``T_init`` against a query crop.
 
         Args:
@@ -165,6 +177,7 @@ class GSRefiner:
             T_init: (4, 4) initial object-to-camera pose.
             matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the initialiser's PnP
                 inliers (the keypoint term), or None.
+            stages: ``(sizes, iterations)`` of the coarse-to-fine stages (default: the config's).
 
         Returns:
             The best pose found, its loss at the finest stage and the number of steps.
@@ -195,7 +208,8 @@ class GSRefiner:
         best_xi = (omega.detach().clone(), tau.detach().clone())
         first_loss = last_loss = float("nan")
         terms: dict[str, float] = {}
-        for si, (size, iters) in enumerate(zip(self.cfg.sizes, self.cfg.iterations, strict=True)):
+        sizes, iterations = stages or (self.cfg.sizes, self.cfg.iterations)
+        for si, (size, iters) in enumerate(zip(sizes, iterations, strict=True)):
             Ks, (sw, sh) = fit_longer_side(K, h, w, size)
             Kt = torch.as_tensor(Ks, dtype=torch.float32, device=dev)
             tgt = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
@@ -203,7 +217,7 @@ class GSRefiner:
             tgt_t = blur(torch.from_numpy(tgt).to(dev), self.cfg.photometric_blur)
             m_t = torch.from_numpy(m).to(dev)
             dist_t = torch.from_numpy(edge_distance_map(m)).to(dev)
-            if si == len(self.cfg.sizes) - 1:
+            if si == len(sizes) - 1:
                 with torch.no_grad():
                     omega.zero_()
                     tau.zero_()

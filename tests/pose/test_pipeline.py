@@ -161,7 +161,7 @@ def test_refined_hypotheses_report_their_pose_and_correspondence_agreement(toy_r
 
 def test_mask_round_resegments_with_the_refined_silhouette(toy_record, frame) -> None:
     img, mask, K, T = frame
-    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST, mask_rounds=1)
     crop = pipe.crop_for(K, mask_bbox(mask))
     ci, cm = cut(img, crop), cut(mask, crop)
     bled = cm.copy()

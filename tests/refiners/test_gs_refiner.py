@@ -11,7 +11,7 @@ from pgpose.errors import ConfigError, ShapeError
 from pgpose.geometry import so3_exp
 from pgpose.pose.toy import render_view
 from pgpose.refiners import GSRefiner, GSRefinerConfig
-from pgpose.refiners.base import accepts_matches
+from pgpose.refiners.base import accepts_keyword, accepts_matches
 from pgpose.refiners.losses import (
     affine_photometric_loss,
     blur,
@@ -177,3 +177,17 @@ def test_accepts_matches() -> None:
 
     assert not accepts_matches(Old()) and accepts_matches(Kw())
     assert accepts_matches(GSRefiner()) and accepts_matches(registry.build("refiner", "none"))
+
+
+def test_refining_again_runs_only_the_again_stages(toy_record, scene) -> None:
+    img, mask, T_gt = scene
+    ref = GSRefiner(GSRefinerConfig(sizes=[64, 96], iterations=[10, 10], again_sizes=[96], again_iterations=[4]))
+    ref.attach(toy_record)
+    res = ref.refine(img, K, mask, T_gt, again=True)
+    assert [s["size"] for s in res.info["stages"]] == [96] and res.iterations <= 4
+    assert [s["size"] for s in ref.refine(img, K, mask, T_gt).info["stages"]] == [64, 96]
+    with pytest.raises(ConfigError, match="again_sizes"):
+        GSRefiner(GSRefinerConfig(again_sizes=[96, 128], again_iterations=[5]))
+    with pytest.raises(ConfigError, match=">= 8 px"):
+        GSRefiner(GSRefinerConfig(again_sizes=[4], again_iterations=[5]))
+    assert accepts_keyword(ref, "again") and not accepts_keyword(registry.build("refiner", "none"), "again")
