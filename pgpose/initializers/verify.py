@@ -55,6 +55,23 @@ class SilhouetteScorer:
                                  (sw, sh), self.backend, channels="rgb")
         return out, small
 
+    def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
+        """The rendered silhouette (alpha > 0.5), rendered at the scoring size and resized to ``shape``.
+
+        Args:
+            T_cam_obj: (4, 4) pose.
+            K: (3, 3) intrinsics of the crop.
+            shape: ``(H, W)`` of the crop.
+
+        Returns:
+            (H, W) bool silhouette, or None when the object is behind the camera.
+        """
+        out, _ = self._render(T_cam_obj, K, np.zeros(shape, bool))
+        if out is None:
+            return None
+        sil = (out["alpha"].numpy() > 0.5).astype(np.uint8)
+        return cv2.resize(sil, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST).astype(bool)
+
     def iou(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> float:
         """IoU of the rendered silhouette (alpha > 0.5) and ``mask``.
 

@@ -17,7 +17,6 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import cv2
 import numpy as np
 
 from pgpose.errors import ConfigError, ShapeError
@@ -177,16 +176,14 @@ class PosePipeline:
     def _mask_rounds(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any, ref: Any) -> Any:
         """Re-segment with the refined pose's silhouette and refine again (``mask_rounds`` times).
 
-        Each round's GrabCut mask and IoU with the previous mask go into ``info["mask_rounds"]``;
-        a round whose GrabCut did not run or disagreed ends the rounds.
+        Whether each round changed the mask, and the new mask's IoU with the previous one, go
+        into ``info["mask_rounds"]``; a round whose GrabCut did not run or disagreed ends them.
         """
         rounds = []
         for _ in range(self.mask_rounds):
-            out, small = self._silhouette_scorer()._render(ref.T_cam_obj, K, mask)
-            if out is None:
+            sil = self._silhouette_scorer().silhouette(ref.T_cam_obj, K, mask.shape)
+            if sil is None:
                 break
-            sil = cv2.resize((out["alpha"].numpy() > 0.5).astype(np.uint8), mask.shape[::-1],
-                             interpolation=cv2.INTER_NEAREST).astype(bool)
             new, ok = grabcut_with_silhouette(image, mask, sil)
             rounds.append({"changed": bool(ok), "iou_with_previous": round(mask_iou(new, mask), 4)})
             if not ok:

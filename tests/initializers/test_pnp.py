@@ -160,6 +160,9 @@ def test_silhouette_scorer(toy_record) -> None:
     behind[2, 3] = -1.0
     assert scorer.iou(T, K, mask) > 0.85 > scorer.iou(shifted, K, mask)
     assert scorer.iou(behind, K, mask) == 0.0
+    sil = scorer.silhouette(T, K, mask.shape)  # at the crop's resolution
+    assert sil.shape == mask.shape and (sil & mask).sum() / (sil | mask).sum() > 0.85
+    assert scorer.silhouette(behind, K, mask.shape) is None
 
 
 def _moved(T, depth_scale, dx):
