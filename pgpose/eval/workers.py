@@ -142,7 +142,6 @@ class FramePool:
                     result = f.result()
                     yield pending.pop(f), result
         except BrokenProcessPool:
-            self._kill_workers()
             raise EstimationError(
                 "a frame-estimation worker process died (killed or out of memory); the finished frames are kept: "
                 "run the same command again, with --workers 1 to estimate in this process") from None

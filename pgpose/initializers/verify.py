@@ -41,19 +41,23 @@ class SilhouetteScorer:
         """Keep the (opaque enough) Gaussians of a :class:`GaussianModel`."""
         self._g = FixedGaussians(gaussians, self.min_opacity)
 
-    def _render(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> tuple[dict | None, np.ndarray]:
-        """The render at the scoring size (None behind the camera) and the query mask resized to it."""
+    def _render_at(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> dict | None:
+        """The render of a crop of ``shape`` (H, W) at the scoring size (None behind the camera)."""
         if self._g is None:
             raise PgposeError("SilhouetteScorer: call attach(gaussians) first")
         T = np.asarray(T_cam_obj, np.float64)
-        Ks, (sw, sh) = fit_longer_side(K, *mask.shape, self.size)
-        small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
+        Ks, (sw, sh) = fit_longer_side(K, *shape, self.size)
         if T[2, 3] <= 0:
-            return None, small
+            return None
         with torch.no_grad():
-            out = self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
-                                 (sw, sh), self.backend, channels="rgb")
-        return out, small
+            return self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
+                                  (sw, sh), self.backend, channels="rgb")
+
+    def _render(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> tuple[dict | None, np.ndarray]:
+        """The render at the scoring size (None behind the camera) and the query mask resized to it."""
+        _, (sw, sh) = fit_longer_side(K, *mask.shape, self.size)
+        small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
+        return self._render_at(T_cam_obj, K, mask.shape), small
 
     def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
         """The rendered silhouette (alpha > 0.5), rendered at the scoring size and resized to ``shape``.
@@ -66,7 +70,7 @@ class SilhouetteScorer:
         Returns:
             (H, W) bool silhouette, or None when the object is behind the camera.
         """
-        out, _ = self._render(T_cam_obj, K, np.zeros(shape, bool))
+        out = self._render_at(T_cam_obj, K, shape)
         if out is None:
             return None
         sil = (out["alpha"].numpy() > 0.5).astype(np.uint8)

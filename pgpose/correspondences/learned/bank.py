@@ -288,23 +288,25 @@ def reference_bank(gaussians: GaussianModel, box3d: np.ndarray, images: list[np.
     """
     if not (len(images) == len(masks) == len(K) == len(T)):
         raise ShapeError(f"reference_bank: {len(images)} images, {len(masks)} masks, {len(K)} K and {len(T)} poses")
+    images = [np.asarray(img) for img in images]
+    masks = [np.asarray(m, np.float32) for m in masks]
+    for v, (img, m) in enumerate(zip(images, masks, strict=True)):
+        if m.shape != img.shape[:2]:
+            raise ShapeError(f"reference_bank: mask {v} of shape {m.shape} does not match its image {img.shape[:2]}")
     views = [reference_crop_views(K[v], T[v], box3d, per_frame, size, rng, roll_deg=roll_deg) for v in range(len(images))]
-    Hs = np.concatenate([v[0] for v in views]) if views else np.zeros((0, 3, 3))
-    Ks = np.concatenate([v[1] for v in views]) if views else np.zeros((0, 3, 3))
-    Ts = np.concatenate([v[2] for v in views]) if views else np.zeros((0, 4, 4))
+    Hs, Ks, Ts = (np.concatenate([np.zeros((0, *shape))] + [v[i] for v in views])
+                  for i, shape in enumerate(((3, 3), (3, 3), (4, 4))))
     bank = render_bank(gaussians, box3d, Ks, Ts, size, backend=backend, progress=progress)
     half = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])  # OpenCV pixel -> continuous
     for k in range(len(Hs)):
         v = k // per_frame
-        img, m = np.asarray(images[v]), np.asarray(masks[v], bool)
-        if m.shape != img.shape[:2]:
-            raise ShapeError(f"reference_bank: mask {v} of shape {m.shape} does not match its image {img.shape[:2]}")
+        img, m = images[v], masks[v]
         Hcv = np.linalg.inv(half) @ Hs[k] @ half
         scale = Ks[k][0, 0] / (0.5 * (K[v][0, 0] + K[v][1, 1]))
         if scale < 0.9:  # pre-filter against aliasing when the crop shrinks the frame
             img = cv2.GaussianBlur(img, (0, 0), 0.5 * math.sqrt(1.0 / scale**2 - 1.0))
         bank.rgb[k] = cv2.warpPerspective(img, Hcv, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        mw = cv2.warpPerspective(m.astype(np.float32), Hcv, (size, size), flags=cv2.INTER_LINEAR)
+        mw = cv2.warpPerspective(m, Hcv, (size, size), flags=cv2.INTER_LINEAR)
         bank.alpha[k] = (np.minimum(mw, bank.alpha[k] / 255.0) * 255 + 0.5).astype(np.uint8)
     return bank
 

@@ -28,7 +28,7 @@ def corrnet_stage(ctx: BuildContext, cfg: CorrNetConfig) -> dict[str, Any]:
     frames = ctx.obj.reference.frames
     refs = None
     if cfg.reference_crops > 0:
-        refs = ([f.image() for f in frames], [np.asarray(m, bool) for m in ctx.masks], np.stack([f.K for f in frames]))
+        refs = ([f.image() for f in frames], list(ctx.masks), np.stack([f.K for f in frames]))
     weights, stats = train_corrnet(ctx.gaussians, ctx.obj.box3d, poses, ctx.obj.symmetric, cfg, ctx.seed, progress,
                                    references=refs)
     return {WEIGHTS_FILE: weights, STATS_FILE: stats}
