@@ -85,3 +85,28 @@ def test_interrupted_build_resumes_to_the_same_record(tiny_object, tiny_override
     g0, g1 = ref.gaussians, again.gaussians
     assert g0.num == g1.num
     assert np.allclose(g0.means.numpy(), g1.means.numpy(), atol=1e-6)
+
+
+def test_same_seed_gives_the_same_record(tiny_object, tiny_overrides, tmp_path):
+    """Every file of the record (Gaussians, planes, points, templates, network weights) is the same
+    for the same data and seed, whatever the global RNG state and torch's thread count."""
+    import torch
+
+    obj = read_object(tiny_object)
+    a = build_object(obj, "full", store=RecordStore(tmp_path / "a"), seed=2, profile="quick", overrides=tiny_overrides())
+    threads = torch.get_num_threads()
+    torch.rand(7), np.random.rand(3)  # disturb the global generators
+    torch.set_num_threads(1)
+    try:
+        b = build_object(obj, "full", store=RecordStore(tmp_path / "b"), seed=2, profile="quick",
+                         overrides=tiny_overrides())
+    finally:
+        torch.set_num_threads(threads)
+    timing = {"seconds", "bank_seconds", "loop_seconds", "iterations_per_second"}
+    for name, digest in a.meta.checksums.items():
+        if name == "corrnet.json":  # training statistics: equal but for the timings
+            ja, jb = (json.loads((r.path / name).read_text()) for r in (a, b))
+            assert {k: v for k, v in ja.items() if k not in timing} == {k: v for k, v in jb.items() if k not in timing}
+        else:
+            assert b.meta.checksums[name] == digest, name
+    assert "corrnet.pt" in a.meta.checksums and "gaussians.ply" in a.meta.checksums
