@@ -3,6 +3,7 @@ the ``learned`` correspondence source and the learned segmenter."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from itertools import product
 
@@ -20,7 +21,13 @@ from pgpose.correspondences.learned import (
     LearnedSegmenterConfig,
     train_corrnet,
 )
-from pgpose.correspondences.learned.augment import background_pool, make_batch, relight
+from pgpose.correspondences.learned.augment import (
+    background_pool,
+    dead_leaves,
+    make_batch,
+    object_palette,
+    relight,
+)
 from pgpose.correspondences.learned.bank import (
     concat_banks,
     reference_bank,
@@ -201,6 +208,35 @@ def test_batch_occluders_remove_targets(bank):
     assert torch.all(b["coords"][(b["mask"] == 0)[:, None].expand(-1, 3, -1, -1)] == 0)
     alpha = torch.from_numpy(bank.alpha[np.arange(6)]) > 127
     assert torch.equal(b["mask"].bool() | occ & alpha, alpha)
+
+
+def test_dead_leaves_clutter_takes_the_palette():
+    palette = np.array([[0.9, 0.1, 0.1]], np.float32)
+    a = dead_leaves(48, np.random.default_rng(4), palette, palette_p=1.0)
+    assert a.shape == (48, 48, 3) and a.dtype == np.float32 and 0 <= a.min() and a.max() <= 1
+    # every shape's colour (or the start of its shading ramp) is the palette colour, jittered
+    near = np.linalg.norm(a - palette[0], axis=-1) < 0.2
+    assert near.mean() > 0.4
+    b = dead_leaves(48, np.random.default_rng(4), palette, palette_p=0.0)
+    assert (np.linalg.norm(b - palette[0], axis=-1) < 0.2).mean() < near.mean()
+    assert np.array_equal(a, dead_leaves(48, np.random.default_rng(4), palette, palette_p=1.0))  # seeded
+    assert len(np.unique(a.reshape(-1, 3), axis=0)) > 10  # many shapes, not one flat tile
+
+
+def test_background_pool_mixes_clutter(bank):
+    palette = object_palette(bank, np.random.default_rng(0), n=16)
+    assert palette.shape == (16, 3) and 0 <= palette.min() and palette.max() <= 1
+    opaque = bank.rgb[bank.alpha > 200].astype(np.float32) / 255
+    assert all(np.abs(opaque - c).sum(1).min() < 1e-6 for c in palette)  # colours of the object's pixels
+    pool = background_pool(32, 6, np.random.default_rng(1), photo_fraction=0.0, clutter_fraction=1.0, palette=palette)
+    assert pool.shape == (6, 3, 32, 32)
+    # without clutter the pool is what it was before the clutter existed (same draws)
+    assert torch.equal(background_pool(32, 6, np.random.default_rng(1)),
+                       background_pool(32, 6, np.random.default_rng(1), clutter_fraction=0.0, palette=palette))
+    empty = object_palette(dataclasses.replace(bank, alpha=np.zeros_like(bank.alpha)), np.random.default_rng(0))
+    assert empty.shape == (0, 3)
+    with pytest.raises(ConfigError, match="clutter_fraction"):
+        train_corrnet(None, BOX, ref_poses(), False, CorrNetConfig(**{**TINY.__dict__, "clutter_fraction": 0.7}), seed=0)
 
 
 def test_relighting_changes_appearance_not_targets(bank):

@@ -5,7 +5,10 @@ Everything here is vectorised over a batch (NumPy/PyTorch on the CPU) and driven
 
 * **Backgrounds**: a pool of tiles cut from the photographs bundled with scikit-image (random
   crop, scale, flip; grey photos colourised with random palettes) and procedural textures
-  (smooth noise, stripes, gradients, checkerboards, flat colours). The photos behind the
+  (smooth noise, stripes, gradients, checkerboards, flat colours) and *dead-leaves clutter*
+  (:func:`dead_leaves`: stacked discs and polygons of power-law sizes with flat or shaded fills,
+  a share of them in the object's own colours, so that object-coloured things beside the object
+  are in the training distribution as background). The photos behind the
   synthetic *test* frames (:data:`pgpose.data.synth.backgrounds.TEST_PHOTOS`) are left out so a
   benchmark on synthetic data does not see its own backgrounds in training.
 * **Relighting**: the record colour (which has the reference lighting baked in) is linearised and
@@ -96,14 +99,104 @@ def _photo_tile(size: int, rng: np.random.Generator) -> np.ndarray:
     return np.ascontiguousarray(tile, dtype=np.float32)
 
 
-def background_pool(size: int, n: int, rng: np.random.Generator, photo_fraction: float = 0.6) -> torch.Tensor:
-    """``n`` background tiles, photos and procedural textures mixed.
+def dead_leaves(size: int, rng: np.random.Generator, palette: np.ndarray | None = None, palette_p: float = 0.3,
+                shapes: int = 80) -> np.ndarray:
+    """A dead-leaves clutter tile: discs and polygons stacked back to front.
+
+    Radii follow a power law (density ~ r^-2 between 3 % and 50 % of the tile), which gives the
+    occlusion edges and the spread of scales of cluttered scenes; each shape is a flat colour
+    or a linear shading ramp between two colours.
+
+    Args:
+        size: tile side in pixels.
+        rng: random generator.
+        palette: (P, 3) float colours in [0, 1] (e.g. the object's own); each shape takes one,
+            jittered, with probability ``palette_p`` (others are uniform random colours).
+        palette_p: probability of a palette colour.
+        shapes: number of shapes.
+
+    Returns:
+        (size, size, 3) float32 in [0, 1].
+    """
+    def colour() -> np.ndarray:
+        if palette is not None and len(palette) and rng.random() < palette_p:
+            c = palette[int(rng.integers(len(palette)))] + rng.normal(0.0, 0.04, 3)
+        else:
+            c = rng.random(3)
+        return np.clip(c, 0, 1).astype(np.float32)
+
+    img = np.empty((size, size, 3), np.float32)
+    img[:] = colour()
+    v, u = np.mgrid[0:size, 0:size].astype(np.float32) / size
+    r_lo, r_hi = 0.03 * size, 0.5 * size
+    # inverse CDF of p(r) ~ r^-2 on [r_lo, r_hi]
+    q = rng.random(shapes)
+    radii = 1.0 / (1.0 / r_lo - q * (1.0 / r_lo - 1.0 / r_hi))
+    canvas = np.zeros((size, size), np.uint8)
+    for r in np.sort(radii)[::-1]:  # large shapes behind small ones
+        canvas[:] = 0
+        cx, cy = rng.uniform(-0.1, 1.1, 2) * size
+        if rng.random() < 0.5:
+            cv2.circle(canvas, (int(cx), int(cy)), max(1, int(r)), 1, -1)
+        else:
+            n = int(rng.integers(3, 8))
+            ang = np.sort(rng.uniform(0, 2 * math.pi, n))
+            rad = r * rng.uniform(0.5, 1.3, n)
+            pts = np.stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)], 1).round().astype(np.int32)
+            cv2.fillPoly(canvas, [pts], 1)
+        inside = canvas.astype(bool)
+        if not inside.any():
+            continue
+        c0 = colour()
+        if rng.random() < 0.5:  # shaded: a ramp towards a darker / lighter version
+            ang = rng.uniform(0, 2 * math.pi)
+            t = (u[inside] * math.cos(ang) + v[inside] * math.sin(ang)) * size / (2 * max(r, 1.0))
+            t = (t - t.min())[:, None]
+            c1 = np.clip(c0 * rng.uniform(0.4, 1.4), 0, 1)
+            img[inside] = np.clip(c0 + (c1 - c0) * np.minimum(t, 1.0), 0, 1)
+        else:
+            img[inside] = c0
+    return img
+
+
+def background_pool(size: int, n: int, rng: np.random.Generator, photo_fraction: float = 0.6,
+                    clutter_fraction: float = 0.0, palette: np.ndarray | None = None) -> torch.Tensor:
+    """``n`` background tiles: photos, dead-leaves clutter and procedural textures mixed.
+
+    Args:
+        size: tile side in pixels.
+        n: number of tiles.
+        rng: random generator.
+        photo_fraction: share of photo tiles.
+        clutter_fraction: share of :func:`dead_leaves` tiles (the rest are procedural textures;
+            with 0 the pool is drawn exactly as before the clutter existed).
+        palette: (P, 3) colours in [0, 1] the clutter partly takes (the object's own).
 
     Returns:
         (n, 3, size, size) float32 in [0, 1].
     """
-    tiles = [_photo_tile(size, rng) if rng.random() < photo_fraction else _procedural(size, rng) for _ in range(n)]
+    tiles = []
+    for _ in range(n):
+        x = rng.random()
+        if x < photo_fraction:
+            tiles.append(_photo_tile(size, rng))
+        elif x < photo_fraction + clutter_fraction:
+            tiles.append(dead_leaves(size, rng, palette))
+        else:
+            tiles.append(_procedural(size, rng))
     return torch.from_numpy(np.stack(tiles)).permute(0, 3, 1, 2).contiguous()
+
+
+def object_palette(bank: RenderBank, rng: np.random.Generator, n: int = 64) -> np.ndarray:
+    """``n`` colours of the object, sampled from the bank's opaque pixels. Shape: (n, 3) in [0, 1].
+
+    An object with no opaque pixel in the bank gives an empty (0, 3) palette.
+    """
+    opaque = bank.alpha > 200
+    if not opaque.any():
+        return np.zeros((0, 3), np.float32)
+    cols = bank.rgb[opaque]
+    return cols[rng.integers(len(cols), size=n)].astype(np.float32) / 255.0
 
 
 def relight(rgb: torch.Tensor, normals: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:

@@ -16,7 +16,10 @@ class CorrNetConfig:
     bank_views: int = cfg_field(400, "poses pre-rendered from the Gaussians (rgb, alpha, coordinates, normals)")
     reference_crops: int = cfg_field(4, "jittered crops cut from each real reference frame into the bank, with targets "
                                         "rendered from the Gaussians (0: renders only)")
-    pool_size: int = cfg_field(256, "background tiles (bundled photos + procedural textures)")
+    pool_size: int = cfg_field(256, "background tiles (bundled photos, dead-leaves clutter, procedural textures)")
+    clutter_fraction: float = cfg_field(0.25, "share of the background tiles that are dead-leaves clutter (discs and "
+                                              "polygons of power-law sizes, 30 % of them in the object's own colours); "
+                                              "the photos take 0.6, procedural textures the rest")
     iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores)")
     batch_size: int = cfg_field(16, "crops per iteration")
     lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations)")

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from pgpose import config as _config
-from pgpose.correspondences.learned.augment import background_pool, make_batch
+from pgpose.correspondences.learned.augment import background_pool, make_batch, object_palette
 from pgpose.correspondences.learned.bank import (
     RenderBank,
     concat_banks,
@@ -37,6 +37,9 @@ def _check(cfg: CorrNetConfig) -> None:
     for name in ("bank_views", "iterations", "batch_size", "pool_size", "threads", "sym_steps", "width"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"corrnet.{name} must be at least 1, got {getattr(cfg, name)}")
+    if not 0.0 <= cfg.clutter_fraction <= 0.4:
+        raise ConfigError(f"corrnet.clutter_fraction must lie in [0, 0.4] (photos take 0.6 of the background tiles), "
+                          f"got {cfg.clutter_fraction}")
 
 
 def _mask_iou(logits: torch.Tensor, target: torch.Tensor) -> float:
@@ -106,7 +109,8 @@ def train_corrnet(
                     bank = concat_banks(bank, real)
             t_bank = time.perf_counter() - t_start
             torch.set_num_threads(cfg.threads)  # the rasterizer's numba/OpenMP pool may have changed it
-            pool = background_pool(cfg.size, cfg.pool_size, rng)
+            palette = object_palette(bank, np.random.default_rng([seed, 23])) if cfg.clutter_fraction > 0 else None
+            pool = background_pool(cfg.size, cfg.pool_size, rng, clutter_fraction=cfg.clutter_fraction, palette=palette)
             vrng = np.random.default_rng([seed, 21])
             val = make_batch(bank, vrng.integers(len(bank), size=cfg.val_views), pool, vrng,
                              relight_p=1.0, occlude_p=cfg.occlude_p, strength=cfg.augment)
