@@ -65,7 +65,29 @@ def estimate_frame(pipe: Any, frame: Frame, query_masks: str) -> dict[str, Any]:
 _PIPELINE: tuple[tuple[str, str, str], Any] | None = None
 
 
+def _exit_with_parent() -> None:
+    """End this worker as soon as the process that spawned it is gone.
+
+    A pool's workers wait for jobs on a pipe; when the evaluating process is killed without
+    running its clean-up (``kill``, an OOM kill), nothing else stops them and they would wait
+    forever, each holding a record in memory. The parent's sentinel becomes ready when it dies.
+    """
+    import threading
+    from multiprocessing.connection import wait as wait_ready
+
+    parent = multiprocessing.parent_process()
+    if parent is None:  # pragma: no cover - not a spawned child
+        return
+
+    def watch() -> None:
+        wait_ready([parent.sentinel])
+        os._exit(1)
+
+    threading.Thread(target=watch, name="pgpose-parent-watch", daemon=True).start()
+
+
 def _worker_init() -> None:
+    _exit_with_parent()
     import torch
 
     torch.set_num_threads(1)

@@ -60,3 +60,43 @@ def test_a_dead_worker_is_a_clear_error(tiny_object):
             os.kill(pid, signal.SIGKILL)
         with pytest.raises(EstimationError, match="worker process died"):
             list(pool.run([FrameJob("no-record", {}, "learned", frame)] * 3))
+
+
+def test_workers_end_with_a_killed_parent(tmp_path):
+    """A killed evaluating process (no clean-up) must not leave its workers waiting forever."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import os, sys, time\n"
+            "from pgpose.eval.workers import FramePool\n"
+            "pool = FramePool(2)\n"
+            "futures = [pool._pool.submit(time.sleep, 0.3) for _ in range(2)]\n"
+            "[f.result() for f in futures]\n"
+            "print(' '.join(map(str, pool._pool._processes)), flush=True)\n"
+            "time.sleep(120)\n")
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}  # the orphaned resource tracker's leak report
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        pids = [int(x) for x in proc.stdout.readline().split()]
+        assert len(pids) == 2
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/status") as f:
+                return "zombie" not in f.read()
+        except FileNotFoundError:
+            return False
+
+    deadline = time.monotonic() + 20
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = [p for p in pids if alive(p)]
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"workers {left} outlived their parent"
