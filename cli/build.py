@@ -25,6 +25,7 @@ def build(
     again continues from the last checkpoint.
     """
     from pgpose.build import apply_profile, build_object, record_key
+    from pgpose.correspondences.learned.stage import early_stop_note
 
     obj = find_object(data, object_name)
     st = open_store(store)
@@ -48,25 +49,9 @@ def build(
     err_console.print(t)
     err_console.print(f"gaussians: {rec.gaussians.num}  points: {len(rec.points) if rec.points is not None else 0}  "
                       f"planes: {len(rec.planes) if rec.planes is not None else 0}")
-    note = _early_stop_note(rec.path / "corrnet.json")
+    note = early_stop_note(rec.path)
     if note:
         err_console.print(f"[yellow]warning[/] {note}")
-
-
-def _early_stop_note(stats_file: Path) -> str | None:
-    """A warning when the correspondence network's training hit its wall-clock cap, else None."""
-    import json
-
-    if not stats_file.is_file():
-        return None
-    stats = json.loads(stats_file.read_text())
-    if not stats.get("stopped_early"):
-        return None
-    return (f"the correspondence network stopped at its wall-clock cap (corrnet.max_seconds) after "
-            f"{stats.get('iterations')} of {stats.get('iterations_planned')} steps "
-            f"({stats.get('iterations_per_second', 0):.1f} steps/s; is the machine busy?): its weights depend on this "
-            f"machine's speed and load, and another build with the same seed may differ. "
-            f"--set corrnet.max_seconds=0 trains every step.")
 
 
 def register(app: typer.Typer) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,3 +34,19 @@ def corrnet_stage(ctx: BuildContext, cfg: CorrNetConfig) -> dict[str, Any]:
     weights, stats = train_corrnet(ctx.gaussians, ctx.obj.box3d, poses, ctx.obj.symmetric, cfg, ctx.seed, progress,
                                    references=refs)
     return {WEIGHTS_FILE: weights, STATS_FILE: stats}
+
+
+def early_stop_note(record_dir: str | Path) -> str | None:
+    """A warning when the record's network training hit its wall-clock cap, else None
+    (also None for a record without the network)."""
+    stats_file = Path(record_dir) / STATS_FILE
+    if not stats_file.is_file():
+        return None
+    stats = json.loads(stats_file.read_text())
+    if not stats.get("stopped_early"):
+        return None
+    return (f"the correspondence network stopped at its wall-clock cap (corrnet.max_seconds) after "
+            f"{stats.get('iterations')} of {stats.get('iterations_planned')} steps "
+            f"({stats.get('iterations_per_second', 0):.1f} steps/s; is the machine busy?): its weights depend on this "
+            f"machine's speed and load, and another build with the same seed may differ. "
+            f"--set corrnet.max_seconds=0 trains every step.")
