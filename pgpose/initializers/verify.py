@@ -41,7 +41,8 @@ class SilhouetteScorer:
         """Keep the (opaque enough) Gaussians of a :class:`GaussianModel`."""
         self._g = FixedGaussians(gaussians, self.min_opacity)
 
-    def _render_at(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> dict | None:
+    def _render_at(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int],
+                   channels: str = "rgb") -> dict | None:
         """The render of a crop of ``shape`` (H, W) at the scoring size (None behind the camera)."""
         if self._g is None:
             raise PgposeError("SilhouetteScorer: call attach(gaussians) first")
@@ -51,13 +52,14 @@ class SilhouetteScorer:
             return None
         with torch.no_grad():
             return self._g.render(torch.as_tensor(Ks, dtype=torch.float32), torch.as_tensor(T, dtype=torch.float32),
-                                  (sw, sh), self.backend, channels="rgb")
+                                  (sw, sh), self.backend, channels=channels)
 
-    def _render(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray) -> tuple[dict | None, np.ndarray]:
+    def _render(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray,
+                channels: str = "rgb") -> tuple[dict | None, np.ndarray]:
         """The render at the scoring size (None behind the camera) and the query mask resized to it."""
         _, (sw, sh) = fit_longer_side(K, *mask.shape, self.size)
         small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
-        return self._render_at(T_cam_obj, K, mask.shape), small
+        return self._render_at(T_cam_obj, K, mask.shape, channels), small
 
     def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
         """The rendered silhouette (alpha > 0.5), rendered at the scoring size and resized to ``shape``.
@@ -173,3 +175,45 @@ class SilhouetteScorer:
         nr, nq = (rx * rx + ry * ry).astype(np.float64), (qx * qx + qy * qy).astype(np.float64)
         den = np.sqrt((nr * nr).sum() * (nq * nq).sum())
         return float((dot * dot).sum() / den) if den > 0 else 0.0
+
+    def relit(self, T_cam_obj: np.ndarray, K: np.ndarray, image: np.ndarray, mask: np.ndarray,
+              min_pixels: int = 20) -> float:
+        """How much of the query's appearance the render at a pose cannot explain under any light.
+
+        Per channel, the query is fitted as the render relit by a first-order shading ratio in
+        the rendered normals plus a bias (:func:`~pgpose.refiners.losses.relit_photometric_loss`,
+        here by least squares in numpy) over the pixels inside both the query mask and the
+        rendered silhouette; the score is the unexplained fraction of the query's variance.
+        At the right pose a new light costs nothing; a near-symmetric flip with the same
+        silhouette puts the faces, hence the shading changes, elsewhere. Measured on the
+        default-profile ablation records with the true masks at the scoring size 64: median
+        0.12 at the true poses, 0.14 at correct estimates, 0.72 at wrong ones.
+
+        Args:
+            T_cam_obj: (4, 4) pose hypothesis.
+            K: (3, 3) intrinsics of the crop.
+            image: (H, W, 3) uint8 RGB crop.
+            mask: (H, W) bool query mask.
+            min_pixels: fewer overlapping pixels than this score 1.
+
+        Returns:
+            The unexplained fraction in [0, 1] (1: no overlap, or behind the camera).
+        """
+        out, small = self._render(T_cam_obj, K, mask, channels="rgbn")
+        if out is None:
+            return 1.0
+        inside = small & (out["alpha"].numpy() > 0.5)
+        if inside.sum() < min_pixels:
+            return 1.0
+        query = cv2.resize(image, small.shape[::-1], interpolation=cv2.INTER_AREA).astype(np.float64)[inside] / 255.0
+        rgb = out["rgb"].numpy().astype(np.float64)[inside]
+        n = out["normal"].numpy().astype(np.float64)[inside]
+        ones = np.ones((len(rgb), 1))
+        unexplained = []
+        for c in range(3):
+            r = rgb[:, c:c + 1]
+            A = np.concatenate((r, r * n, ones), axis=1)
+            x, *_ = np.linalg.lstsq(A, query[:, c], rcond=None)
+            res = query[:, c] - A @ x
+            unexplained.append(min(1.0, float(res.var()) / (float(query[:, c].var()) + 1e-4)))
+        return float(np.mean(unexplained))

@@ -58,6 +58,15 @@ class PosePipeline:
             fine stage); 0: the first mask stands. A given mask is trusted. Refined ADD(S) on
             the ablation / held-out objects: 0 rounds 64.2 / 56.7 %, 1 (full refinement each)
             67.5 / 60.8 %, 2 (fine stage only) 69.2 / 61.7 % in about the time of one full round.
+        flip_check: when the refined pose's relit score
+            (:meth:`~pgpose.initializers.verify.SilhouetteScorer.relit`: the share of the crop's
+            appearance its render cannot explain under any directional light) is above this, the
+            pose turned by each near-symmetry of the shape (the initialiser's ``flips``) is scored
+            too; if the best turn scores lower by more than ``flip_margin``, it is refined, and
+            kept if it still does after the refinement and its refined loss is within
+            ``flip_tolerance`` of the pose's. 1 (or more): never.
+        flip_margin: see ``flip_check``.
+        flip_tolerance: see ``flip_check``.
 
     Raises:
         ConfigError / UnknownComponentError: a bad variant, override or query segmenter.
@@ -65,7 +74,8 @@ class PosePipeline:
 
     def __init__(self, record: Any, variant: ResolvedVariant | str = "full", query_segmenter: str = "learned",
                  overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15,
-                 hypothesis_tolerance: float = 0.3, hypothesis_agreement: float = 1.0, mask_rounds: int = 2) -> None:
+                 hypothesis_tolerance: float = 0.3, hypothesis_agreement: float = 1.0, mask_rounds: int = 2,
+                 flip_check: float = 0.3, flip_margin: float = 0.15, flip_tolerance: float = 0.3) -> None:
         self.record = record
         self.variant = resolve(variant, list(overrides)) if isinstance(variant, str) else variant
         self.working_size = int(working_size)
@@ -77,6 +87,12 @@ class PosePipeline:
         self.mask_rounds = int(mask_rounds)
         if self.mask_rounds < 0:
             raise ConfigError(f"PosePipeline: mask_rounds must be >= 0, got {mask_rounds}")
+        self.flip_check = float(flip_check)
+        self.flip_margin = float(flip_margin)
+        self.flip_tolerance = float(flip_tolerance)
+        if min(self.flip_check, self.flip_margin, self.flip_tolerance) < 0:
+            raise ConfigError(f"PosePipeline: flip_check, flip_margin and flip_tolerance must be >= 0, got "
+                              f"{flip_check}, {flip_margin} and {flip_tolerance}")
         self._scorer: SilhouetteScorer | None = None
         self.locator = QueryLocator(record, query_segmenter)
         self.initializer = self.variant.build("initializer")
@@ -160,7 +176,9 @@ class PosePipeline:
         t = time.perf_counter()
         ref = self._refine_best(crop_img, crop.K, crop_mask, init)
         if self.mask_rounds and mask is None and crop_mask is not None and ref.name != "none":
-            ref = self._mask_rounds(crop_img, crop.K, crop_mask, init, ref)
+            ref, crop_mask = self._mask_rounds(crop_img, crop.K, crop_mask, init, ref)
+        if crop_mask is not None and ref.name != "none":
+            ref = self._check_flips(crop_img, crop.K, crop_mask, ref)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
@@ -173,8 +191,39 @@ class PosePipeline:
             self._scorer.attach(self.record.gaussians)
         return self._scorer
 
-    def _mask_rounds(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any, ref: Any) -> Any:
-        """Re-segment with the refined pose's silhouette and refine again (``mask_rounds`` times).
+    def _check_flips(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, ref: Any) -> Any:
+        """A near-symmetric turn of a refined pose that its render cannot explain, where a turn
+        explains the crop clearly better (see ``flip_check``); ``info["flip_check"]`` says what
+        was scored and tried."""
+        flips = getattr(self.initializer, "flips", None) or []
+        if not flips or self.flip_check >= 1.0 or not np.isfinite(ref.loss):
+            return ref
+        scorer = self._silhouette_scorer()
+        score = scorer.relit(ref.T_cam_obj, K, image, mask)
+        if score <= self.flip_check:
+            return ref
+        turned = [scorer.relit(ref.T_cam_obj @ S, K, image, mask) for S in flips]
+        i = int(np.argmin(turned))
+        info: dict[str, Any] = {"relit": round(score, 4), "turns": [round(t, 4) for t in turned]}
+        best = ref
+        if turned[i] < score - self.flip_margin:
+            r = self.refiner.refine(image, K, mask, ref.T_cam_obj @ flips[i])
+            s = scorer.relit(r.T_cam_obj, K, image, mask)
+            ok = bool(np.isfinite(r.loss) and r.loss <= ref.loss * (1.0 + self.flip_tolerance) and s < score - self.flip_margin)
+            info["tried"] = {"flip": i, "relit": round(s, 4), "loss": round(float(r.loss), 6), "kept": ok}
+            if ok:
+                r.info = {**ref.info, **r.info, "from": f"{ref.info.get('from', 'init')}+flip{i}"}
+                r.initial_loss = ref.initial_loss
+                r.iterations += ref.iterations
+                r.seconds += ref.seconds
+                best = r
+        best.info = {**best.info, "flip_check": info}
+        return best
+
+    def _mask_rounds(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any,
+                     ref: Any) -> tuple[Any, np.ndarray]:
+        """Re-segment with the refined pose's silhouette and refine again (``mask_rounds`` times);
+        the last refinement and the mask it was refined against.
 
         Whether each round changed the mask, and the new mask's IoU with the previous one, go
         into ``info["mask_rounds"]``; a round whose GrabCut did not run or disagreed ends them.
@@ -201,7 +250,7 @@ class PosePipeline:
             ref = again
         if rounds:
             ref.info = {**ref.info, "mask_rounds": rounds}
-        return ref
+        return ref, mask
 
     def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.

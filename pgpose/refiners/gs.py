@@ -16,7 +16,12 @@ The loss (weights in :class:`GSRefinerConfig`) sums
   errors (a learned query mask that bleeds into the background),
 * a photometric term invariant to a per-channel gain/bias (``1 - R^2`` of the best affine map
   from render to query inside the mask), so the query's lighting need not match the
-  reference's: the silhouette terms carry the pose when appearance differs.
+  reference's: the silhouette terms carry the pose when appearance differs. ``photometric=
+  "relit"`` instead fits a directional relighting through the rendered normals
+  (:func:`~pgpose.refiners.losses.relit_photometric_loss`); as a refinement term it did not
+  help (default-profile ablation records, refined ADD(S): affine 74.2 %, relit at weight 0.1
+  73.3 %, at 0.5 70.0 %, and the normals cost about 1 s more per frame), but as a score after
+  the refinement it finds near-symmetric flips (the pose pipeline's ``flip_check``).
 
 It runs coarse to fine (render sizes ``sizes``), stops a stage when the loss has not improved
 by ``min_delta`` (relative) for ``patience`` steps, and returns the best pose seen.
@@ -42,12 +47,16 @@ from pgpose.refiners.losses import (
     blur,
     edge_distance_map,
     edge_loss,
+    relit_photometric_loss,
     reprojection_loss,
     silhouette_loss,
 )
 from pgpose.registry import register
 from pgpose.render.fixed import FixedGaussians, fit_longer_side
 from pgpose.types import check_pose
+
+#: Photometric models of the ``gs`` refiner (``GSRefinerConfig.photometric``).
+PHOTOMETRIC_MODELS = ("relit", "affine")
 
 
 @dataclass
@@ -68,7 +77,10 @@ class GSRefinerConfig:
                                             "fraction of the crop side); 0: matches ignored (20 was neutral on the benchmark)")
     keypoint_delta: float = cfg_field(0.015, "pseudo-Huber scale of the keypoint residuals (fraction of the crop side)")
     max_matches: int = cfg_field(300, "at most this many matches enter the keypoint term (evenly subsampled)")
-    photometric_weight: float = cfg_field(0.1, "weight of the gain/bias-invariant photometric term")
+    photometric: str = cfg_field("affine", "photometric model: 'affine' (per-channel gain and bias) or 'relit' (the "
+                                          "render relit by a first-order shading ratio in its normals, per channel, plus a "
+                                          "bias; slower and not better as a refinement term, see the module docstring)")
+    photometric_weight: float = cfg_field(0.1, "weight of the photometric term")
     photometric_blur: float = cfg_field(1.0, "Gaussian blur (px) of render and query before the photometric term")
     patience: int = cfg_field(8, "stop a stage after this many steps without improvement")
     min_delta: float = cfg_field(1e-3, "relative loss decrease that counts as an improvement")
@@ -90,6 +102,9 @@ class GSRefinerConfig:
                               f"{self.again_iterations} need the same, non-zero length")
         if self.keypoint_weight < 0:
             raise ConfigError(f"refiner 'gs': keypoint_weight must be >= 0, got {self.keypoint_weight}")
+        if self.photometric not in PHOTOMETRIC_MODELS:
+            raise ConfigError(f"refiner 'gs': photometric must be one of {', '.join(PHOTOMETRIC_MODELS)}, "
+                              f"got {self.photometric!r}")
         if min(self.sizes + self.again_sizes) < 8:
             raise ConfigError(f"refiner 'gs': render sizes must be >= 8 px, got {self.sizes} and {self.again_sizes}")
 
@@ -119,7 +134,7 @@ class GSRefiner:
         self._diameter = float(diameter)
 
     def _render(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
-        return self._g.render(K, T, size, self.cfg.backend, channels="rgb")
+        return self._g.render(K, T, size, self.cfg.backend, channels="rgbn" if self.cfg.photometric == "relit" else "rgb")
 
     def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
               dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
@@ -127,7 +142,11 @@ class GSRefiner:
         out = self._render(T.float(), K, size)
         l_sil = silhouette_loss(out["alpha"], mask)
         l_edge = edge_loss(out["alpha"], dist)
-        l_photo = affine_photometric_loss(blur(out["rgb"], self.cfg.photometric_blur), target, mask)
+        rgb = blur(out["rgb"], self.cfg.photometric_blur)
+        if self.cfg.photometric == "relit":
+            l_photo = relit_photometric_loss(rgb, target, out["normal"], mask * out["alpha"].detach())
+        else:
+            l_photo = affine_photometric_loss(rgb, target, mask)
         loss = self.cfg.silhouette_weight * l_sil + self.cfg.edge_weight * l_edge + self.cfg.photometric_weight * l_photo
         terms = {"silhouette": float(l_sil.detach()), "edge": float(l_edge.detach()), "photometric": float(l_photo.detach())}
         if kp is not None:

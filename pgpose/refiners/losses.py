@@ -93,6 +93,43 @@ def affine_photometric_loss(rgb: torch.Tensor, target: torch.Tensor, weight: tor
     return (1.0 - explained).mean()
 
 
+def relit_photometric_loss(rgb: torch.Tensor, target: torch.Tensor, normal: torch.Tensor, weight: torch.Tensor,
+                           ridge: float = 1e-3) -> torch.Tensor:
+    """Photometric term invariant to a change of directional lighting between reference and query.
+
+    The render's colours carry the reference frames' shading. Per channel, the query is
+    explained as the render relit by a first-order shading ratio in the rendered normal
+    (camera frame) plus a bias, ``target ~ rgb * (s0 + s . n) + b``: five coefficients solved in
+    closed form by weighted least squares (ridge ``ridge`` times the mean diagonal). The loss is
+    the unexplained fraction of the target's weighted variance. Each planar face of a
+    low-texture object gets its own brightness ratio through its normal, so a new light costs
+    nothing at the right pose, while a pose whose faces fall elsewhere (a near-symmetric flip
+    whose silhouette matches) cannot explain where the query's shading changes.
+
+    Shape:
+        rgb (H, W, 3), target (H, W, 3), normal (H, W, 3), weight (H, W) -> ()
+    """
+    w = weight.reshape(-1, 1)
+    sw = w.sum() + 1e-6
+    n = normal.reshape(-1, 3)
+    r = rgb.reshape(-1, 3)
+    t = target.reshape(-1, 3)
+    ones = torch.ones_like(r[:, :1])
+    # (3 channels, P pixels, 5 features)
+    feats = torch.stack([torch.cat((r[:, c:c + 1], r[:, c:c + 1] * n, ones), dim=1) for c in range(3)])
+    wf = feats * w
+    A = wf.transpose(1, 2) @ feats / sw
+    b = wf.transpose(1, 2) @ t.T[..., None] / sw
+    lam = ridge * A.diagonal(dim1=1, dim2=2).mean(-1).clamp_min(1e-8)
+    eye = torch.eye(5, dtype=A.dtype, device=A.device)
+    x = torch.linalg.solve(A + lam[:, None, None] * eye, b)
+    res = t.T[..., None] - feats @ x
+    mean_t = (w * t).sum(0) / sw
+    var_t = (w * (t - mean_t) ** 2).sum(0) / sw
+    unexplained = (w[None] * res * res).sum((1, 2)) / sw
+    return (unexplained / (var_t + 1e-4)).clamp(0.0, 1.0).mean()
+
+
 def reprojection_loss(T: torch.Tensor, K: torch.Tensor, pts2d: torch.Tensor, pts3d: torch.Tensor, side: float,
                       delta: float) -> torch.Tensor:
     """Keypoint term: robust reprojection error of 2D-3D matches under pose ``T``.

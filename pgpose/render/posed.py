@@ -121,9 +121,11 @@ class PosedGaussians:
             width, height: image size.
             background: (3,) RGB behind the object, default black.
             near: near-plane distance.
-            channels: ``"all"`` (every output of the rasterizer) or ``"rgb"`` (only colour and
+            channels: ``"all"`` (every output of the rasterizer), ``"rgb"`` (only colour and
                 alpha are composited, ~40 % less compositing work: what render-and-compare
-                needs); ``radii``, ``means2d`` and ``depths`` come with both.
+                needs) or ``"rgbn"`` (colour, alpha and the alpha-blended camera-frame normal:
+                what a relit photometric term needs); ``radii``, ``means2d`` and ``depths``
+                come with each.
 
         Returns:
             The rasterizer's output dict, in ``T_cam_obj``'s dtype.
@@ -132,8 +134,8 @@ class PosedGaussians:
             ShapeError: ``K`` or ``T_cam_obj`` has the wrong shape.
             ValueError: unknown ``channels``.
         """
-        if channels not in ("all", "rgb"):
-            raise ValueError(f"PosedGaussians.render: channels must be 'all' or 'rgb', got {channels!r}")
+        if channels not in ("all", "rgb", "rgbn"):
+            raise ValueError(f"PosedGaussians.render: channels must be 'all', 'rgb' or 'rgbn', got {channels!r}")
         import numba
 
         if tuple(K.shape) != (3, 3) or tuple(T_cam_obj.shape) != (4, 4):
@@ -162,6 +164,8 @@ class PosedGaussians:
         opac = self.opacities.to(dtype)
         if channels == "all":
             features = torch.cat((rgb, z[:, None], normal, distance[:, None]), dim=-1)
+        elif channels == "rgbn":
+            features = torch.cat((rgb, normal), dim=-1)
         else:
             features = rgb.contiguous()
         proj = ProjectedGaussians(means2d, conics, opac, features, z, radii, bounds, order)
@@ -171,6 +175,9 @@ class PosedGaussians:
         if channels == "rgb":
             return {"rgb": acc + (1.0 - alpha)[..., None] * bg, "alpha": alpha, "radii": radii, "means2d": means2d,
                     "depths": z}
+        if channels == "rgbn":
+            return {"rgb": acc[..., :3] + (1.0 - alpha)[..., None] * bg, "alpha": alpha, "normal": acc[..., 3:6],
+                    "radii": radii, "means2d": means2d, "depths": z}
         inp = RasterInputs(self.means, torch.empty(0), torch.empty(0), opac, self.colors, self.sh_degree,
                            K.detach().to(dtype), T_cam_obj, int(width), int(height), bg, float(near))
         return assemble_outputs(acc, alpha, inp, radii, means2d, z)

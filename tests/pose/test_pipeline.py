@@ -169,7 +169,8 @@ def test_mask_round_resegments_with_the_refined_silhouette(toy_record, frame) ->
     bled[ys.max() - 3:ys.max() + 15, max(xs.min() - 20, 0):xs.max()] = True  # the mask runs into the background
     init = pipe.initializer.initialize(ci, crop.K, bled)
     first = pipe._refine_best(ci, crop.K, bled, init)
-    ref = pipe._mask_rounds(ci, crop.K, bled, init, first)
+    ref, new_mask = pipe._mask_rounds(ci, crop.K, bled, init, first)
+    assert new_mask.shape == bled.shape and (new_mask != bled).any()
     rounds = ref.summary()["mask_rounds"]
     assert len(rounds) == 1 and rounds[0]["changed"] and rounds[0]["iou_with_previous"] < 0.95
     assert ref.iterations > first.iterations and ref.seconds > first.seconds  # both refinements counted
@@ -177,3 +178,34 @@ def test_mask_round_resegments_with_the_refined_silhouette(toy_record, frame) ->
     assert "mask_rounds" not in pipe.estimate(img, K, mask).to_dict()["refiner"]
     with pytest.raises(ConfigError, match="mask_rounds"):
         PosePipeline(toy_record, "full", mask_rounds=-1)
+
+
+def _half_turn(record, axis: int) -> np.ndarray:
+    """Object-frame transform: 180 degrees about an object axis through the Gaussians' centre."""
+    c = record.gaussians.means.detach().double().mean(0).numpy()
+    R = -np.eye(3)
+    R[axis, axis] = 1.0
+    S = np.eye(4)
+    S[:3, :3], S[:3, 3] = R, c - R @ c
+    return S
+
+
+def test_flip_check_turns_a_pose_its_render_cannot_explain(toy_record, frame) -> None:
+    img, mask, K, T = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    ci, cm = cut(img, crop), cut(mask, crop)
+    S = _half_turn(toy_record, 2)  # the box's shape is symmetric under it, its faces' colours are not
+    pipe.initializer.flips = [_half_turn(toy_record, 0), S]
+    wrong = pipe.refiner.refine(ci, crop.K, cm, T @ S)
+    wrong.info = {"from": "pnp"}
+    out = pipe._check_flips(ci, crop.K, cm, wrong)
+    info = out.summary()["flip_check"]
+    assert info["relit"] > pipe.flip_check and info["tried"]["flip"] == 1 and info["tried"]["kept"]
+    assert out.info["from"] == "pnp+flip1" and _rot_err(out.T_cam_obj[:3, :3], T[:3, :3]) < 5.0
+    # a pose the render explains is left alone, without scoring the turns
+    right = pipe.refiner.refine(ci, crop.K, cm, T)
+    kept = pipe._check_flips(ci, crop.K, cm, right)
+    assert kept is right and "flip_check" not in kept.info
+    with pytest.raises(ConfigError, match="flip_check"):
+        PosePipeline(toy_record, "full", flip_margin=-0.1)

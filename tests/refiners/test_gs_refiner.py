@@ -17,6 +17,7 @@ from pgpose.refiners.losses import (
     blur,
     edge_distance_map,
     edge_loss,
+    relit_photometric_loss,
     reprojection_loss,
     silhouette_loss,
 )
@@ -110,6 +111,42 @@ def test_losses() -> None:
     assert torch.autograd.gradcheck(lambda x: blur(x[..., None], 1.0), (a,))
     assert float(blur(torch.ones(9, 9, 1))[4, 4, 0]) == pytest.approx(1.0)
     assert torch.autograd.gradcheck(lambda x: edge_loss(x, mm), (a,))
+
+
+def test_relit_photometric_loss_explains_a_new_directional_light() -> None:
+    gen = torch.Generator().manual_seed(0)
+    n = torch.nn.functional.normalize(torch.randn(20, 20, 3, generator=gen), dim=-1)
+    rgb = 0.2 + 0.6 * torch.rand(20, 20, 3, generator=gen)
+    w = torch.ones(20, 20)
+    relight = 0.7 + n @ torch.tensor([0.3, -0.2, 0.25])  # a shading ratio linear in the normal
+    target = rgb * relight[..., None] * torch.tensor([0.9, 1.1, 1.0]) + 0.05
+    assert float(relit_photometric_loss(rgb, target, n, w)) < 1e-3
+    assert float(affine_photometric_loss(rgb, target, w)) > 10 * float(relit_photometric_loss(rgb, target, n, w))
+    other = 0.2 + 0.6 * torch.rand(20, 20, 3, generator=gen)
+    assert float(relit_photometric_loss(other, target, n, w)) > 0.5
+    # zero weight outside a region: only the region counts
+    w2 = torch.zeros(20, 20)
+    w2[:10] = 1
+    mixed = torch.cat((target[:10], torch.rand(10, 20, 3, generator=gen)))
+    assert float(relit_photometric_loss(rgb, mixed, n, w2)) < 1e-3
+    # gradients match finite differences (float64)
+    r = rgb[:6, :6].double().requires_grad_(True)
+    nn_ = n[:6, :6].double().requires_grad_(True)
+    t, ww = target[:6, :6].double() + 0.01 * torch.rand(6, 6, 3, generator=gen).double(), w[:6, :6].double()
+    assert torch.autograd.gradcheck(lambda a, b: relit_photometric_loss(a, t, b, ww), (r, nn_))
+
+
+def test_relit_refiner_reduces_the_error(toy_record, scene) -> None:
+    img, mask, T_gt = scene
+    T0 = _perturb(T_gt, np.array([1, 0.3, 0.0]), 12.0, np.array([0.01, -0.005, 0.0]))
+    ref = registry.build("refiner", "gs", {**CFG, "photometric": "relit", "photometric_weight": 0.3})
+    ref.attach(toy_record)
+    res = ref.refine(img, K, mask, T0)
+    r0, t0 = _errors(T0, T_gt)
+    r1, t1 = _errors(res.T_cam_obj, T_gt)
+    assert r1 < 0.5 * r0 and t1 < t0
+    with pytest.raises(ConfigError, match="photometric"):
+        registry.build("refiner", "gs", {"photometric": "phong"})
 
 
 def _matches(record, T: np.ndarray, n: int = 60, noise_px: float = 0.5, seed: int = 0):

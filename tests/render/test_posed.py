@@ -123,3 +123,18 @@ def test_rgb_channels_give_the_same_colour_alpha_and_pose_gradient(scene):
     torch.testing.assert_close(res["rgb"][1], res["all"][1], atol=1e-4, rtol=1e-5)
     with pytest.raises(ValueError, match="channels"):
         g.render(s["K"], s["T_cam_world"], 41, 29, channels="depth")
+
+
+def test_rgbn_channels_give_the_same_normal_and_its_pose_gradient(scene):
+    s = scene(150, seed=12, width=37, height=31)
+    g = _posed(s)
+    res = {}
+    for channels in ("all", "rgbn"):
+        xi = torch.zeros(6, requires_grad=True)
+        out = g.render(s["K"], perturb_pose(s["T_cam_world"], xi), 37, 31, channels=channels)
+        (out["rgb"].square().sum() + (out["normal"] * torch.tensor([0.3, -1.0, 2.0])).sum()).backward()
+        res[channels] = (out, xi.grad)
+    assert set(res["rgbn"][0]) == {"rgb", "alpha", "normal", "radii", "means2d", "depths"}
+    for k in ("rgb", "alpha", "normal"):
+        torch.testing.assert_close(res["rgbn"][0][k], res["all"][0][k], atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(res["rgbn"][1], res["all"][1], atol=1e-4, rtol=1e-5)
