@@ -9,7 +9,10 @@ With ``fit_translation`` (and a query mask), the PnP pose's translation is then 
 rendered silhouette's centroid and area match the mask's
 (:meth:`~pgpose.initializers.verify.SilhouetteScorer.fit_translation`): coordinates regressed
 by a network shrink towards the object's centre where it is unsure, which puts the PnP pose too
-close while its rotation is still good.
+close while its rotation is still good. A rotation a few degrees off biases the area match, so
+the distance is then searched over ``1 +- fit_depth_range`` for the best silhouette IoU
+(``fit_depth_steps`` renders; default-profile ablation records, initial ADD(S): 51.7 -> 55.0 %,
+held-out quick records 36.7 -> 38.3 %).
 
 With ``select`` (and a query mask), the retrieval pose is computed as well and the two are
 compared by rendering: the one whose silhouette overlaps the query mask better is preferred
@@ -65,6 +68,10 @@ class PnPConfig:
     fit_translation: bool = cfg_field(True, "move the PnP pose's translation so its silhouette's centroid and area match "
                                             "the query mask (PnP on regressed coordinates puts the object too close); "
                                             "kept only where the silhouette IoU improves")
+    fit_depth_range: float = cfg_field(0.1, "after the centroid and area fit, search the distance over 1 +- this "
+                                            "(fraction) for the best silhouette IoU (area matching is biased by small "
+                                            "rotation errors)")
+    fit_depth_steps: int = cfg_field(11, "distances tried in that search (0: none)")
     select_margin: float = cfg_field(0.0, "retrieval is preferred to the PnP pose only when its silhouette IoU is higher by this")
     hypotheses: int = cfg_field(2, "initial poses handed on (best first; the pipeline refines each and keeps the "
                                    "best): the PnP and retrieval poses and the preferred one's near-symmetric turns, "
@@ -87,6 +94,9 @@ class PnPConfig:
         """Raise :class:`ConfigError` for values that cannot work."""
         if self.hypotheses < 1:
             raise ConfigError(f"initializer 'pnp': hypotheses must be >= 1, got {self.hypotheses}")
+        if not 0.0 <= self.fit_depth_range < 1.0 or self.fit_depth_steps < 0:
+            raise ConfigError(f"initializer 'pnp': need 0 <= fit_depth_range < 1 and fit_depth_steps >= 0, got "
+                              f"{self.fit_depth_range} and {self.fit_depth_steps}")
         if self.rank_threshold_px <= 0:
             raise ConfigError(f"initializer 'pnp': rank_threshold_px must be > 0, got {self.rank_threshold_px}")
 
@@ -183,7 +193,9 @@ class PnPInitializer:
         and that pose's silhouette IoU (None when no fit ran)."""
         if not self.cfg.fit_translation or self.scorer is None or mask is None or not mask.any():
             return res, None
-        T, before, after = self.scorer.fit_translation(res.T_cam_obj, K, mask, self.center)
+        T, before, after = self.scorer.fit_translation(res.T_cam_obj, K, mask, self.center,
+                                                       depth_range=self.cfg.fit_depth_range,
+                                                       depth_steps=self.cfg.fit_depth_steps)
         res.info = {**res.info, "translation_fit": {"iou_before": round(before, 4), "iou_after": round(after, 4)}}
         res.T_cam_obj = T
         return res, after

@@ -93,14 +93,19 @@ class SilhouetteScorer:
         return 0.0 if out is None else mask_iou(out["alpha"].numpy() > 0.5, small)
 
     def fit_translation(self, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray, center: np.ndarray,
-                        iterations: int = 3) -> tuple[np.ndarray, float, float]:
+                        iterations: int = 3, depth_range: float = 0.0, depth_steps: int = 0,
+                        ) -> tuple[np.ndarray, float, float]:
         """Move a pose's translation so its silhouette's centroid and area match the mask's.
 
         The rotation is kept. Each iteration renders the silhouette, shifts the object's centre
         in the image by the centroid difference and scales its distance by
         ``sqrt(rendered area / mask area)``. PnP on regressed coordinates places the object
         too close (predictions shrink towards the object's centre where they are unsure), while
-        its rotation is usually better than its depth; the silhouette pins the depth.
+        its rotation is usually better than its depth; the silhouette pins the depth. Matching
+        the area is biased where the rotation is a few degrees off (an elongated object's
+        projected area changes with it), so the distance may then be searched: ``depth_steps``
+        scales of it evenly over ``1 +- depth_range`` along the ray through the centre, keeping
+        the best silhouette IoU.
 
         Args:
             T_cam_obj: (4, 4) pose hypothesis.
@@ -108,6 +113,8 @@ class SilhouetteScorer:
             mask: (H, W) bool query mask.
             center: (3,) object-frame point about which the pose moves (the box centre).
             iterations: render-and-move steps.
+            depth_range: half-width of the distance search, as a fraction of the distance.
+            depth_steps: number of distances searched (0 or 1: no search).
 
         Returns:
             ``(T, iou_before, iou_after)``: the pose with the best silhouette IoU seen (the
@@ -137,6 +144,15 @@ class SilhouetteScorer:
             ray = np.linalg.solve(Ks, np.array([uv[0], uv[1], 1.0]))
             c_new = ray / ray[2] * (c[2] * np.sqrt(alpha.sum() / small.sum()))
             T[:3, 3] = c_new - T[:3, :3] @ center
+        if depth_steps > 1 and depth_range > 0 and best_iou > 0:
+            c = best_T[:3, :3] @ center + best_T[:3, 3]
+            T0 = best_T.copy()
+            for s in np.linspace(1.0 - depth_range, 1.0 + depth_range, int(depth_steps)):
+                T = T0.copy()
+                T[:3, 3] = c * s - T0[:3, :3] @ center
+                iou = self.iou(T, K, mask)
+                if iou > best_iou:
+                    best_T, best_iou = T, iou
         return best_T, float(first), float(max(best_iou, 0.0))
 
     def orientation(self, T_cam_obj: np.ndarray, K: np.ndarray, image: np.ndarray, mask: np.ndarray,

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from helpers_init import query_view, rot_err_deg
 
 from pgpose import registry
+from pgpose.errors import ConfigError
+from pgpose.geometry import so3_exp
 from pgpose.initializers import PnPConfig, PnPInitializer, solve_pnp
 from pgpose.templates import look_at
 
@@ -199,6 +202,52 @@ def test_fit_translation_keeps_the_pose_when_nothing_improves(toy_record) -> Non
     fitted, before, after = scorer.fit_translation(behind, K, mask, np.zeros(3))
     np.testing.assert_array_equal(fitted, behind)
     assert before == after == 0.0
+
+
+def _turned(record, T, deg: float, axis: int = 2) -> np.ndarray:
+    """``T`` turned by ``deg`` about an object axis through the Gaussians' centre."""
+    c = record.gaussians.means.detach().double().mean(0).numpy()
+    v = np.zeros(3)
+    v[axis] = np.radians(deg)
+    R = so3_exp(torch.tensor(v)).numpy()
+    S = np.eye(4)
+    S[:3, :3], S[:3, 3] = R, c - R @ c
+    return T @ S
+
+
+def test_fit_translation_depth_search_corrects_the_area_bias_of_a_turned_pose(toy_record) -> None:
+    from pgpose.initializers.verify import SilhouetteScorer
+
+    img, mask, K, T = query_view(toy_record, 4, 20.0)
+    scorer = SilhouetteScorer(128)
+    scorer.attach(toy_record.gaussians)
+    centre = np.asarray(toy_record.meta.box3d).mean(0)
+    start = _moved(_turned(toy_record, T, 8.0, axis=0), 1.08, 0.0)
+    plain, _, iou_plain = scorer.fit_translation(start, K, mask, centre)
+    searched, _, iou_searched = scorer.fit_translation(start, K, mask, centre, depth_range=0.1, depth_steps=11)
+    assert iou_searched >= iou_plain
+    np.testing.assert_array_equal(searched[:3, :3], start[:3, :3])
+    # the search moves along the ray through the centre only
+    c0, c1 = (P[:3, :3] @ centre + P[:3, 3] for P in (plain, searched))
+    assert np.linalg.norm(np.cross(c0, c1)) < 1e-9 * np.linalg.norm(c0) ** 2 + 1e-12
+    with pytest.raises(ConfigError, match="fit_depth"):
+        PnPConfig(fit_depth_range=1.5).check()
+
+
+def test_relit_score_explains_a_new_light_only_at_the_true_pose(toy_record) -> None:
+    from pgpose.initializers.verify import SilhouetteScorer
+
+    img, mask, K, T = query_view(toy_record, 2, 10.0, size=128)
+    relit = np.clip(img.astype(np.float32) * np.array([0.7, 0.9, 1.2]) + 12, 0, 255).astype(np.uint8)
+    scorer = SilhouetteScorer(128)
+    scorer.attach(toy_record.gaussians)
+    true = scorer.relit(T, K, relit, mask)
+    assert 0.0 <= true < 0.15
+    assert scorer.relit(_turned(toy_record, T, 90.0), K, relit, mask) > true + 0.1
+    behind = T.copy()
+    behind[2, 3] = -1.0
+    assert scorer.relit(behind, K, relit, mask) == 1.0
+    assert scorer.relit(T, K, relit, np.zeros_like(mask)) == 1.0
 
 
 def test_pnp_fits_the_translation_of_a_too_close_solution(toy_record) -> None:
