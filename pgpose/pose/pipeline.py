@@ -8,7 +8,11 @@ Steps of :meth:`PosePipeline.estimate`:
    the crop's K is exact (:mod:`pgpose.pose.crop`), so the pose found in the crop is the pose
    in the given image's camera;
 3. *init*: the variant's initialiser (``pnp`` with its retrieval fallback, or ``retrieval``);
-4. *refine*: the variant's refiner (``gs`` or ``none``).
+4. *refine*: the variant's refiner (``gs`` or ``none``) on each hypothesis, the best kept; where
+   the pipeline segmented the query itself, the mask rounds (re-segment with the refined
+   silhouette, refine again);
+5. *flip check*: a refined pose whose render cannot explain the crop under any directional
+   light is compared with its near-symmetric turns (``flip_check``).
 """
 
 from __future__ import annotations
