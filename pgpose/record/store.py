@@ -224,13 +224,22 @@ class RecordStore:
         clean_stale(dest.parent)
         meta = dataclasses.replace(meta, object_name=object_name, key=key)
         rec = write_record(dest, meta, gaussians, points, planes, extras)
-        self.checkpoint_dir(object_name, key).clear()
+        self._drop_checkpoints(object_name, key)
         return rec
 
     def remove(self, object_name: str, key: str) -> None:
         """Delete a record and its checkpoints (no error when absent)."""
         shutil.rmtree(self.path_for(object_name, key), ignore_errors=True)
-        self.checkpoint_dir(object_name, key).clear()
+        self._drop_checkpoints(object_name, key)
+
+    def _drop_checkpoints(self, object_name: str, key: str) -> None:
+        """Remove the checkpoints of ``key``, and the object's checkpoint folder once it is empty."""
+        ck = self.checkpoint_dir(object_name, key)
+        ck.clear()
+        try:
+            ck.path.parent.rmdir()  # only succeeds when no other build has checkpoints there
+        except OSError:
+            pass
 
     def checkpoint_dir(self, object_name: str, key: str) -> Checkpoints:
         """The checkpoints of the in-progress build of ``object_name`` under ``key``."""

@@ -68,6 +68,10 @@ def test_checkpoints(tmp_path):
     assert state["step"] == 8 and torch.equal(state["means"], torch.zeros(3))
     assert ck.names() == ["stage1"] and ck.has_checkpoint("stage1")
     assert store.objects() == []  # checkpoints are not records
+    other = store.checkpoint_dir("cube", "k2")  # another build of the same object, in progress
+    other.save_checkpoint("stage1", {"step": 1})
     store.write("cube", "k1", meta(), gauss())
-    assert not ck.path.exists()
+    assert not ck.path.exists() and other.names() == ["stage1"]
     assert store.keys("cube") == ["k1"]
+    store.write("cube", "k2", meta(), gauss())
+    assert not other.path.parent.exists()  # no empty .checkpoints folder is left behind
