@@ -9,10 +9,11 @@ With ``fit_translation`` (and a query mask), the PnP pose's translation is then 
 rendered silhouette's centroid and area match the mask's
 (:meth:`~pgpose.initializers.verify.SilhouetteScorer.fit_translation`): coordinates regressed
 by a network shrink towards the object's centre where it is unsure, which puts the PnP pose too
-close while its rotation is still good. A rotation a few degrees off biases the area match, so
-the distance is then searched over ``1 +- fit_depth_range`` for the best silhouette IoU
-(``fit_depth_steps`` renders; default-profile ablation records, initial ADD(S): 51.7 -> 55.0 %,
-held-out quick records 36.7 -> 38.3 %).
+close while its rotation is still good. A rotation a few degrees off biases the area match;
+with ``fit_depth_steps`` the distance is then searched over ``1 +- fit_depth_range`` for the
+best silhouette IoU (off by default: initial ADD(S) 51.7 -> 55.0 % on default-profile ablation
+records and 36.7 -> 38.3 % on held-out quick ones, but the demo's box 68.8 -> 50.0 %, and the
+refined poses no better).
 
 With ``select`` (and a query mask), the retrieval pose is computed as well and the two are
 compared by rendering: the one whose silhouette overlaps the query mask better is preferred
@@ -71,7 +72,8 @@ class PnPConfig:
     fit_depth_range: float = cfg_field(0.1, "after the centroid and area fit, search the distance over 1 +- this "
                                             "(fraction) for the best silhouette IoU (area matching is biased by small "
                                             "rotation errors)")
-    fit_depth_steps: int = cfg_field(11, "distances tried in that search (0: none)")
+    fit_depth_steps: int = cfg_field(0, "distances tried in that search (0: none; 11 raised the initial ADD(S) on two "
+                                        "test sets by 1.7-3.3 points but lowered the demo box by 18.8, refined no better)")
     select_margin: float = cfg_field(0.0, "retrieval is preferred to the PnP pose only when its silhouette IoU is higher by this")
     hypotheses: int = cfg_field(2, "initial poses handed on (best first; the pipeline refines each and keeps the "
                                    "best): the PnP and retrieval poses and the preferred one's near-symmetric turns, "

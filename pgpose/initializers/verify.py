@@ -31,7 +31,7 @@ class SilhouetteScorer:
         backend: rasterizer backend.
     """
 
-    def __init__(self, size: int = 64, min_opacity: float = 0.1, backend: str = "auto") -> None:
+    def __init__(self, size: int = 64, min_opacity: float = 0.02, backend: str = "auto") -> None:
         self.size = int(size)
         self.min_opacity = float(min_opacity)
         self.backend = backend
