@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from pgpose.errors import PgposeError
+from pgpose.refiners.losses import relit_photometric_loss
 from pgpose.render.fixed import FixedGaussians, fit_longer_side
 from pgpose.segmenters.grabcut import mask_iou
 
@@ -197,9 +198,8 @@ class SilhouetteScorer:
         """How much of the query's appearance the render at a pose cannot explain under any light.
 
         Per channel, the query is fitted as the render relit by a first-order shading ratio in
-        the rendered normals plus a bias (:func:`~pgpose.refiners.losses.relit_photometric_loss`,
-        here by least squares in numpy) over the pixels inside both the query mask and the
-        rendered silhouette; the score is the unexplained fraction of the query's variance.
+        the rendered normals plus a bias (:func:`~pgpose.refiners.losses.relit_photometric_loss`)
+        over the pixels inside both the query mask and the rendered silhouette; the score is the unexplained fraction of the query's variance.
         At the right pose a new light costs nothing; a near-symmetric flip with the same
         silhouette puts the faces, hence the shading changes, elsewhere. Measured on the
         default-profile ablation records with the true masks at the scoring size 64: median
@@ -221,15 +221,8 @@ class SilhouetteScorer:
         inside = small & (out["alpha"].numpy() > 0.5)
         if inside.sum() < min_pixels:
             return 1.0
-        query = cv2.resize(image, small.shape[::-1], interpolation=cv2.INTER_AREA).astype(np.float64)[inside] / 255.0
-        rgb = out["rgb"].numpy().astype(np.float64)[inside]
-        n = out["normal"].numpy().astype(np.float64)[inside]
-        ones = np.ones((len(rgb), 1))
-        unexplained = []
-        for c in range(3):
-            r = rgb[:, c:c + 1]
-            A = np.concatenate((r, r * n, ones), axis=1)
-            x, *_ = np.linalg.lstsq(A, query[:, c], rcond=None)
-            res = query[:, c] - A @ x
-            unexplained.append(min(1.0, float(res.var()) / (float(query[:, c].var()) + 1e-4)))
-        return float(np.mean(unexplained))
+        query = cv2.resize(image, small.shape[::-1], interpolation=cv2.INTER_AREA)[inside] / 255.0
+        pix = [torch.from_numpy(np.asarray(a, np.float64)) for a in (out["rgb"].numpy()[inside], query,
+                                                                       out["normal"].numpy()[inside])]
+        # ridge ~0: the plain least-squares fit (a one-face view is rank-deficient, hence not exactly 0)
+        return float(relit_photometric_loss(*pix, torch.ones(len(query), dtype=torch.float64), ridge=1e-9))
