@@ -2,7 +2,8 @@
 
 On synthetic objects whose true mesh is known (``model_eval.ply``), every 8th reference frame is
 held out of the build; on those views we measure masked PSNR, the median absolute depth error
-(planar depth vs the ray-cast mesh, % of the diameter) and the mean normal angular error, plus
+(planar depth vs the ray-cast mesh, % of the diameter), the median signed depth error (the bias:
+positive where the rendered surface lies behind the true one) and the mean normal angular error, plus
 the Chamfer distance of the record's ``points.ply`` to the mesh surface (% of the diameter), the
 build time and the peak RSS of the build process (each build runs in its own subprocess).
 
@@ -75,7 +76,7 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
         pts = rec.points.points
     mesh = trimesh.load(obj.model_path, force="mesh")
     d = obj.diameter
-    psnr, depth_err, normal_err = [], [], []
+    psnr, depth_err, normal_err = [], [], []  # depth_err: signed, rendered - true
     for f in held:
         img = f.image()
         h, w = img.shape[:2]
@@ -93,7 +94,7 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
         gt_d, gt_n = ground_truth(mesh, cam.K, f.T_cam_obj, cam.width, cam.height)
         valid = (gt_d > 0) & (o["alpha"].numpy() > 0.5) & ref_mask
         pd = o["plane_depth"].numpy().astype(np.float64)
-        depth_err.append(np.abs(pd - gt_d)[valid])
+        depth_err.append((pd - gt_d)[valid])
         rn = o["normal"].numpy().astype(np.float64)
         rn /= np.linalg.norm(rn, axis=-1, keepdims=True).clip(1e-12)
         cos = np.clip((rn * gt_n).sum(-1), -1, 1)[valid]
@@ -102,7 +103,8 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
     return {
         "object": obj.name,
         "psnr_db": float(np.mean(psnr)),
-        "depth_err_pct": float(np.median(np.concatenate(depth_err)) / d * 100),
+        "depth_err_pct": float(np.median(np.abs(np.concatenate(depth_err))) / d * 100),
+        "depth_bias_pct": float(np.median(np.concatenate(depth_err)) / d * 100),
         "normal_err_deg": float(np.mean(np.concatenate(normal_err))),
         "chamfer_pct": float(chamfer(pts, samples) / d * 100),
         "points": int(len(pts)),
@@ -151,7 +153,7 @@ def main() -> None:
                                      "--seed", str(a.seed), "--eval-size", str(a.eval_size),
                                      *(f"--set={ov}" for ov in a.set)])
             rows.append({"config": name, **r})
-    cols = ["psnr_db", "depth_err_pct", "normal_err_deg", "chamfer_pct", "build_s", "peak_rss_mb"]
+    cols = ["psnr_db", "depth_err_pct", "depth_bias_pct", "normal_err_deg", "chamfer_pct", "build_s", "peak_rss_mb"]
     table = Table(title=f"reconstruction ({a.profile} profile, {a.frames_ref} reference frames, held out every {HOLDOUT_EVERY}th)")
     for c in ["object", "config", *cols, "vs vanilla (depth err)"]:
         table.add_column(c)
