@@ -1,7 +1,8 @@
 """Reconstruction losses of vanilla and planar Gaussian splatting (paper, Training Details).
 
 * :func:`photometric_loss`: masked L2 between the render and the reference (``L_photo``), plus
-  a silhouette term on the rendered alpha so that no Gaussian survives outside the mask.
+  a silhouette term on the rendered alpha so that no Gaussian survives outside the mask;
+  :func:`boundary_band` can leave the mask's boundary pixels out of all three.
 * :func:`depth_normals` / :func:`normal_consistency_loss`: the normal derived from the rendered
   (unbiased, planar) depth against the rendered Gaussian normal (``L_norm``).
 * :func:`coplanarity_loss`: point-to-plane residual of the Gaussians assigned to a detected
@@ -17,7 +18,28 @@ import torch.nn.functional as F
 from pgpose.geometry import backproject_depth
 
 
-def photometric_loss(rgb: torch.Tensor, alpha: torch.Tensor, image: torch.Tensor, mask: torch.Tensor, background: torch.Tensor, mask_weight: float = 1.0) -> torch.Tensor:
+def boundary_band(mask: torch.Tensor, width: int) -> torch.Tensor:
+    """Weights that leave out a band of ``width`` pixels on each side of the mask's boundary.
+
+    Args:
+        mask: (H, W) mask in {0, 1}.
+        width: band half-width in pixels (0: every pixel counts).
+
+    Returns:
+        (H, W) float weights: 0 for pixels within ``width`` (chessboard distance) of a pixel of
+        the other label, 1 elsewhere.
+    """
+    m = mask.float()
+    if width <= 0:
+        return torch.ones_like(m)
+    k = 2 * int(width) + 1
+    grown = F.max_pool2d(m[None, None], k, stride=1, padding=int(width))[0, 0]
+    shrunk = 1.0 - F.max_pool2d((1.0 - m)[None, None], k, stride=1, padding=int(width))[0, 0]
+    return 1.0 - (grown - shrunk)
+
+
+def photometric_loss(rgb: torch.Tensor, alpha: torch.Tensor, image: torch.Tensor, mask: torch.Tensor, background: torch.Tensor,
+                     mask_weight: float = 1.0, weights: torch.Tensor | None = None) -> torch.Tensor:
     """``L_photo`` over the foreground plus a silhouette term.
 
     The reference is composited over the same ``background`` the render used, so background
@@ -31,16 +53,23 @@ def photometric_loss(rgb: torch.Tensor, alpha: torch.Tensor, image: torch.Tensor
         mask: (H, W) reference mask in {0, 1}.
         background: (3,) background colour used by the render.
         mask_weight: weight of the silhouette term.
+        weights: (H, W) per-pixel weights of all three terms (e.g. :func:`boundary_band`);
+            None: every pixel counts once.
 
     Returns:
         Scalar loss.
     """
     target = image * mask[..., None] + background * (1.0 - mask[..., None])
-    fg = mask.sum().clamp_min(1.0)
     per_px = ((rgb - target) ** 2).sum(-1)
-    l_fg = (per_px * mask).sum() / fg
-    l_bg = (per_px * (1.0 - mask)).sum() / (1.0 - mask).sum().clamp_min(1.0)
-    return l_fg + l_bg + mask_weight * ((alpha - mask) ** 2).mean()
+    if weights is None:
+        l_fg = (per_px * mask).sum() / mask.sum().clamp_min(1.0)
+        l_bg = (per_px * (1.0 - mask)).sum() / (1.0 - mask).sum().clamp_min(1.0)
+        return l_fg + l_bg + mask_weight * ((alpha - mask) ** 2).mean()
+    fg, bg = mask * weights, (1.0 - mask) * weights
+    l_fg = (per_px * fg).sum() / fg.sum().clamp_min(1.0)
+    l_bg = (per_px * bg).sum() / bg.sum().clamp_min(1.0)
+    l_sil = (((alpha - mask) ** 2) * weights).sum() / weights.sum().clamp_min(1.0)
+    return l_fg + l_bg + mask_weight * l_sil
 
 
 def depth_normals(depth: torch.Tensor, K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -10,7 +10,8 @@ Following the paper (and PGSR where the paper is terse):
    shortest axis follows that plane's normal;
 5. optimise ``lambda_photo L_photo + lambda_norm L_norm + lambda_plane L_plane`` (plus a small
    PGSR-style flatness term keeping the shortest scale small), the plane term reaching the
-   rotations through each Gaussian's normal;
+   rotations through each Gaussian's normal; ``L_photo`` and the silhouette term leave out a
+   band of ``planar_boundary_band`` pixels along the mask boundaries;
 6. repeat 2-5 until the planes stop changing (or ``rounds`` is reached).
 
 The ``no-coplanarity`` ablation is this component with ``coplanarity_weight=0``: Gaussians are
@@ -60,6 +61,10 @@ class PGSConfig(VanillaConfig):
     fuse_voxel: float = cfg_field(0.005, "voxel size of the fused cloud, as a fraction of the diameter")
     planes: PlaneDetectionConfig = cfg_field(PlaneDetectionConfig(), "plane detection (RANSAC on local neighbourhoods)")
     converge_angle_deg: float = cfg_field(2.0, "planes have stopped changing when their mean normal change is below this")
+    planar_boundary_band: int = cfg_field(
+        1, "planar rounds: pixels left out on each side of every mask's boundary in the photometric and silhouette "
+           "terms (0: none); the faces are then placed by the pixels surely inside or outside, not by the soft "
+           "edge (box depth error 1.36 -> 0.91 % of the diameter, see the README's reconstruction notes)")
 
     def view_size(self) -> int:
         """Longer image side of the views ``fit`` needs: the larger of the two training resolutions."""
@@ -157,6 +162,7 @@ class PlanarGS:
             model, hist = train_stage(
                 f"planar-{r}", model, views, diameter, cfg.planar_iterations, cfg, seed + 1 + r, ck, progress,
                 densify=False, extra=self._extra(torch.from_numpy(labels), planes, diameter), photo_weight=cfg.photo_weight,
+                boundary_band=cfg.planar_boundary_band,
             )
             round_stats.update({k: hist[-1][k] for k in ("photo", "norm", "plane") if hist and k in hist[-1]})
             stats["rounds"].append(round_stats)

@@ -19,6 +19,7 @@ from pgpose.config import cfg_field
 from pgpose.render import rasterize
 from pgpose.representations.densify import PARAM_NAMES, Densifier, DensifyConfig
 from pgpose.representations.gaussians import GaussianModel
+from pgpose.representations.losses import boundary_band as boundary_band_weights
 from pgpose.representations.losses import photometric_loss
 from pgpose.representations.views import TrainView
 
@@ -53,6 +54,9 @@ class GaussianTrainer:
         backend: rasterizer backend.
         extra: additional loss terms.
         photo_weight: weight of the photometric + silhouette loss.
+        boundary_band: leave out this many pixels on each side of every mask's boundary from the
+            photometric and silhouette terms (0: none), see
+            :func:`~pgpose.representations.losses.boundary_band`.
     """
 
     def __init__(
@@ -68,6 +72,7 @@ class GaussianTrainer:
         backend: str = "auto",
         extra: ExtraLoss | None = None,
         photo_weight: float = 1.0,
+        boundary_band: int = 0,
     ):
         self.model = model
         self.views = list(views)
@@ -78,6 +83,7 @@ class GaussianTrainer:
         self.backend = backend
         self.extra = extra
         self.photo_weight = photo_weight
+        self.band_weights = [boundary_band_weights(v.mask, boundary_band) for v in self.views] if boundary_band > 0 else None
         self.step_idx = 0
         self.gen = torch.Generator().manual_seed(seed)
         self.densifier = Densifier(densify, diameter, iterations, seed) if densify is not None else None
@@ -120,7 +126,8 @@ class GaussianTrainer:
         out = self.render(view, bg)
         if out["means2d"].requires_grad:
             out["means2d"].retain_grad()
-        photo = photometric_loss(out["rgb"], out["alpha"], view.image, view.mask, bg, self.mask_weight)
+        weights = self.band_weights[vi] if self.band_weights is not None else None
+        photo = photometric_loss(out["rgb"], out["alpha"], view.image, view.mask, bg, self.mask_weight, weights)
         loss = self.photo_weight * photo
         logs = {"photo": float(photo.detach())}
         if self.extra is not None:

@@ -62,15 +62,19 @@ def train_stage(
     densify: bool = True,
     extra=None,
     photo_weight: float = 1.0,
+    boundary_band: int = 0,
 ) -> tuple[GaussianModel, list[dict[str, float]]]:
     """Train one resumable stage: restores ``name`` from ``checkpoints`` if present.
+
+    ``boundary_band``: pixels left out on each side of the masks' boundaries (see
+    :class:`~pgpose.representations.trainer.GaussianTrainer`).
 
     Returns:
         The trained model and its per-step logs.
     """
     trainer = GaussianTrainer(
         model, views, diameter, iterations, cfg.optim, cfg.densify if densify else None,
-        cfg.mask_weight, seed, cfg.backend, extra, photo_weight,
+        cfg.mask_weight, seed, cfg.backend, extra, photo_weight, boundary_band,
     )
     if checkpoints.has_checkpoint(name):
         trainer.load_state_dict(checkpoints.load_checkpoint(name))
