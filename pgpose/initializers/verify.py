@@ -199,7 +199,8 @@ class SilhouetteScorer:
 
         Per channel, the query is fitted as the render relit by a first-order shading ratio in
         the rendered normals plus a bias (:func:`~pgpose.refiners.losses.relit_photometric_loss`)
-        over the pixels inside both the query mask and the rendered silhouette; the score is the unexplained fraction of the query's variance.
+        over the pixels inside both the query mask and the rendered silhouette; the score is the
+        unexplained fraction of the query's variance.
         At the right pose a new light costs nothing; a near-symmetric flip with the same
         silhouette puts the faces, hence the shading changes, elsewhere. Measured on the
         default-profile ablation records with the true masks at the scoring size 64: median
