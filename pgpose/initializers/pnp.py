@@ -44,7 +44,7 @@ from pgpose.errors import ConfigError, PgposeError
 from pgpose.initializers.agreement import rank_by_agreement
 from pgpose.initializers.base import InitResult, check_query
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
-from pgpose.initializers.solve import solve_pnp
+from pgpose.initializers.solve import refine_rotation, solve_pnp
 from pgpose.initializers.symmetry import near_symmetries
 from pgpose.initializers.verify import SilhouetteScorer
 
@@ -74,6 +74,10 @@ class PnPConfig:
                                             "rotation errors)")
     fit_depth_steps: int = cfg_field(0, "distances tried in that search (0: none; 11 raised the initial ADD(S) on two "
                                         "test sets by 1.7-3.3 points but lowered the demo box by 18.8, refined no better)")
+    fit_rotation_rounds: int = cfg_field(1, "after the translation fit, rounds of re-solving the rotation about the "
+                                            "fitted centre on all correspondences (Huber IRLS) and fitting the "
+                                            "translation again (0: none): PnP trades rotation against a wrong depth")
+    rotation_huber_px: float = cfg_field(3.0, "Huber threshold (px) of that rotation re-solve")
     select_margin: float = cfg_field(0.0, "retrieval is preferred to the PnP pose only when its silhouette IoU is higher by this")
     hypotheses: int = cfg_field(2, "initial poses handed on (best first; the pipeline refines each and keeps the "
                                    "best): the PnP and retrieval poses and the preferred one's near-symmetric turns, "
@@ -99,6 +103,9 @@ class PnPConfig:
         if not 0.0 <= self.fit_depth_range < 1.0 or self.fit_depth_steps < 0:
             raise ConfigError(f"initializer 'pnp': need 0 <= fit_depth_range < 1 and fit_depth_steps >= 0, got "
                               f"{self.fit_depth_range} and {self.fit_depth_steps}")
+        if self.fit_rotation_rounds < 0 or self.rotation_huber_px <= 0:
+            raise ConfigError(f"initializer 'pnp': need fit_rotation_rounds >= 0 and rotation_huber_px > 0, got "
+                              f"{self.fit_rotation_rounds} and {self.rotation_huber_px}")
         if self.rank_threshold_px <= 0:
             raise ConfigError(f"initializer 'pnp': rank_threshold_px must be > 0, got {self.rank_threshold_px}")
 
@@ -173,7 +180,7 @@ class PnPInitializer:
                 matches = (np.asarray(corr.pts2d, np.float64)[sol.inliers], np.asarray(corr.pts3d, np.float64)[sol.inliers])
                 res = InitResult(sol.T_cam_obj, self.name, inliers=n_in, reproj_error_px=sol.reproj_error_px,
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
-                res, iou = self._fit(res, K, mask)
+                res, iou = self._fit(res, K, mask, corr)
                 pool = self._select(res, image, K, mask, iou)
                 res = self._ranked(pool, corr, K)
                 res.seconds = time.perf_counter() - t0
@@ -190,15 +197,22 @@ class PnPInitializer:
         res.seconds = time.perf_counter() - t0
         return res
 
-    def _fit(self, res: InitResult, K: np.ndarray, mask: np.ndarray | None) -> tuple[InitResult, float | None]:
+    def _fit(self, res: InitResult, K: np.ndarray, mask: np.ndarray | None,
+             corr: Any = None) -> tuple[InitResult, float | None]:
         """The PnP pose with its translation fitted to the mask's silhouette (``fit_translation``),
-        and that pose's silhouette IoU (None when no fit ran)."""
+        then ``fit_rotation_rounds`` times its rotation re-solved about the fitted centre on the
+        correspondences and its translation fitted again; and the final pose's silhouette IoU
+        (None when no fit ran)."""
         if not self.cfg.fit_translation or self.scorer is None or mask is None or not mask.any():
             return res, None
-        T, before, after = self.scorer.fit_translation(res.T_cam_obj, K, mask, self.center,
-                                                       depth_range=self.cfg.fit_depth_range,
-                                                       depth_steps=self.cfg.fit_depth_steps)
-        res.info = {**res.info, "translation_fit": {"iou_before": round(before, 4), "iou_after": round(after, 4)}}
+        fit = {"depth_range": self.cfg.fit_depth_range, "depth_steps": self.cfg.fit_depth_steps}
+        T, before, after = self.scorer.fit_translation(res.T_cam_obj, K, mask, self.center, **fit)
+        rounds = self.cfg.fit_rotation_rounds if corr is not None and len(corr) >= 3 else 0
+        for _ in range(rounds):
+            T = refine_rotation(T, K, corr.pts2d, corr.pts3d, self.center, huber_px=self.cfg.rotation_huber_px)
+            T, _, after = self.scorer.fit_translation(T, K, mask, self.center, **fit)
+        res.info = {**res.info, "translation_fit": {"iou_before": round(before, 4), "iou_after": round(after, 4),
+                                                    "rotation_rounds": rounds}}
         res.T_cam_obj = T
         return res, after
 

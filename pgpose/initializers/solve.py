@@ -101,3 +101,86 @@ def solve_pnp(
     if inl.sum() < 4 or T[2, 3] <= 0:
         return PnPSolution(None, inl, float("nan"))
     return PnPSolution(T, inl, float(err[inl].mean()))
+
+
+def refine_rotation(
+    T_cam_obj: np.ndarray,
+    K: np.ndarray,
+    pts2d: np.ndarray,
+    pts3d: np.ndarray,
+    center: np.ndarray,
+    *,
+    huber_px: float = 3.0,
+    iterations: int = 10,
+) -> np.ndarray:
+    """Re-solve a pose's rotation about a fixed point by robust Gauss-Newton on the reprojections.
+
+    The object-frame point ``center`` stays where the pose puts it in the camera; only the
+    rotation about it changes, to minimise the Huber-weighted reprojection error of the
+    correspondences (iteratively reweighted least squares on a left rotation increment). Where
+    the distance has been fixed by other means (the silhouette), this removes the part of the
+    PnP rotation error that was traded against a wrong depth.
+
+    Args:
+        T_cam_obj: (4, 4) starting pose.
+        K: (3, 3) intrinsics.
+        pts2d: (M, 2) pixel coordinates.
+        pts3d: (M, 3) object-frame points (metres).
+        center: (3,) object-frame point kept fixed in the camera frame.
+        huber_px: reprojection error (px) above which a correspondence's weight falls off as 1/error.
+        iterations: Gauss-Newton steps (stops early once the increment is below 1e-6 rad).
+
+    Returns:
+        (4, 4) float64 pose with the new rotation and ``R @ center + t`` unchanged (the input
+        pose when fewer than 3 correspondences lie in front of the camera).
+
+    Raises:
+        ShapeError: mismatched shapes.
+    """
+    pts2d = np.asarray(pts2d, np.float64).reshape(-1, 2)
+    pts3d = np.asarray(pts3d, np.float64).reshape(-1, 3)
+    if len(pts2d) != len(pts3d):
+        raise ShapeError(f"refine_rotation: {len(pts2d)} 2D points but {len(pts3d)} 3D points")
+    T = np.array(T_cam_obj, np.float64)
+    center = np.asarray(center, np.float64).reshape(3)
+    K = np.asarray(K, np.float64)
+    fx, fy = K[0, 0], K[1, 1]
+    R = T[:3, :3].copy()
+    c = R @ center + T[:3, 3]
+    X = pts3d - center
+    for _ in range(int(iterations)):
+        Y = X @ R.T  # (M, 3) rotated offsets from the fixed centre
+        P = Y + c
+        front = P[:, 2] > 1e-9
+        if front.sum() < 3:
+            break
+        P, Y, u = P[front], Y[front], pts2d[front]
+        z = P[:, 2]
+        proj = (P @ K.T)[:, :2] / z[:, None]
+        r = proj - u  # (m, 2)
+        e = np.linalg.norm(r, axis=1)
+        w = np.where(e <= huber_px, 1.0, huber_px / np.maximum(e, 1e-12))
+        # d proj / d P (m, 2, 3), d P / d omega = -[Y]x for R <- exp(omega) R
+        Jp = np.zeros((len(z), 2, 3))
+        Jp[:, 0, 0] = fx / z
+        Jp[:, 0, 2] = -fx * P[:, 0] / z**2
+        Jp[:, 1, 1] = fy / z
+        Jp[:, 1, 2] = -fy * P[:, 1] / z**2
+        skew = np.zeros((len(z), 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2] = Y[:, 2], -Y[:, 1]
+        skew[:, 1, 0], skew[:, 1, 2] = -Y[:, 2], Y[:, 0]
+        skew[:, 2, 0], skew[:, 2, 1] = Y[:, 1], -Y[:, 0]
+        J = Jp @ skew  # (m, 2, 3): -[Y]x omega == omega x Y, i.e. [[0, Yz, -Yy], ...]
+        A = np.einsum("m,mij,mik->jk", w, J, J)
+        b = np.einsum("m,mij,mi->j", w, J, r)
+        try:
+            omega = -np.linalg.solve(A + 1e-9 * np.eye(3), b)
+        except np.linalg.LinAlgError:
+            break
+        R = cv2.Rodrigues(omega)[0] @ R
+        if np.linalg.norm(omega) < 1e-6:
+            break
+    out = np.eye(4)
+    out[:3, :3] = R
+    out[:3, 3] = c - R @ center
+    return out

@@ -8,9 +8,10 @@ import torch
 from helpers_init import query_view, rot_err_deg
 
 from pgpose import registry
-from pgpose.errors import ConfigError
+from pgpose.errors import ConfigError, ShapeError
 from pgpose.geometry import so3_exp
 from pgpose.initializers import PnPConfig, PnPInitializer, solve_pnp
+from pgpose.initializers.solve import refine_rotation
 from pgpose.templates import look_at
 
 
@@ -31,6 +32,35 @@ def test_solve_pnp_recovers_pose_with_noise_and_outliers(rng) -> None:
     assert sol.reproj_error_px < 1.5
     again = solve_pnp(uv, pts, K, threshold_px=3.0, seed=1)
     np.testing.assert_array_equal(again.T_cam_obj, sol.T_cam_obj)  # seeded
+
+
+def test_refine_rotation_turns_about_the_fixed_centre(rng) -> None:
+    T = look_at(np.array([0.2, -0.3, 0.25]), np.zeros(3), np.array([0.0, 0, 1]))
+    K = np.array([[300.0, 0, 70.0], [0, 310.0, 60.0], [0, 0, 1]])
+    pts = rng.uniform(-0.05, 0.05, (300, 3))
+    pc = pts @ T[:3, :3].T + T[:3, 3]
+    uv = pc @ K.T
+    uv = uv[:, :2] / uv[:, 2:] + rng.normal(0, 0.3, (300, 2))
+    out = rng.random(300) < 0.3
+    uv[out] += rng.uniform(-40, 40, (out.sum(), 2))  # gross outliers: the Huber weights must hold
+    center = np.array([0.01, -0.02, 0.005])
+    start = T.copy()
+    start[:3, :3] = so3_exp(torch.tensor([0.12, -0.08, 0.1], dtype=torch.float64)).numpy() @ T[:3, :3]
+    start[:3, 3] = T[:3, :3] @ center + T[:3, 3] - start[:3, :3] @ center  # same centre, turned about it
+    assert rot_err_deg(start[:3, :3], T[:3, :3]) > 8
+    clean = refine_rotation(start, K, uv[~out], pts[~out], center)
+    assert rot_err_deg(clean[:3, :3], T[:3, :3]) < 0.1
+    got = refine_rotation(start, K, uv, pts, center)
+    assert rot_err_deg(got[:3, :3], T[:3, :3]) < 1.0  # Huber is not redescending: a little bias remains
+    np.testing.assert_allclose(got[:3, :3] @ center + got[:3, 3], start[:3, :3] @ center + start[:3, 3], atol=1e-12)
+    np.testing.assert_allclose(got[:3, :3] @ got[:3, :3].T, np.eye(3), atol=1e-9)
+
+
+def test_refine_rotation_keeps_the_pose_without_points() -> None:
+    T = look_at(np.array([0.0, -0.3, 0.2]), np.zeros(3), np.array([0.0, 0, 1]))
+    np.testing.assert_allclose(refine_rotation(T, np.eye(3), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(3)), T)
+    with pytest.raises(ShapeError, match="2D points"):
+        refine_rotation(T, np.eye(3), np.zeros((4, 2)), np.zeros((3, 3)), np.zeros(3))
 
 
 def test_solve_pnp_too_few_points() -> None:
@@ -232,6 +262,8 @@ def test_fit_translation_depth_search_corrects_the_area_bias_of_a_turned_pose(to
     assert np.linalg.norm(np.cross(c0, c1)) < 1e-9 * np.linalg.norm(c0) ** 2 + 1e-12
     with pytest.raises(ConfigError, match="fit_depth"):
         PnPConfig(fit_depth_range=1.5).check()
+    with pytest.raises(ConfigError, match="fit_rotation_rounds"):
+        PnPConfig(fit_rotation_rounds=-1).check()
 
 
 def test_relit_score_explains_a_new_light_only_at_the_true_pose(toy_record) -> None:
@@ -261,7 +293,7 @@ def test_pnp_fits_the_translation_of_a_too_close_solution(toy_record) -> None:
         err = np.linalg.norm(res.T_cam_obj[:3, 3] - T[:3, 3])
         if fit:
             fit_info = res.info["translation_fit"]
-            assert fit_info["iou_after"] > fit_info["iou_before"]
+            assert fit_info["iou_after"] > fit_info["iou_before"] and fit_info["rotation_rounds"] == 1
             assert err < 0.2 * np.linalg.norm(close[:3, 3] - T[:3, 3])
         else:
             assert "translation_fit" not in res.info
