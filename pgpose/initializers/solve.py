@@ -144,7 +144,7 @@ def refine_rotation(
     T = np.array(T_cam_obj, np.float64)
     center = np.asarray(center, np.float64).reshape(3)
     K = np.asarray(K, np.float64)
-    fx, fy = K[0, 0], K[1, 1]
+    fx, sk, fy = K[0, 0], K[0, 1], K[1, 1]
     R = T[:3, :3].copy()
     c = R @ center + T[:3, 3]
     X = pts3d - center
@@ -160,17 +160,19 @@ def refine_rotation(
         r = proj - u  # (m, 2)
         e = np.linalg.norm(r, axis=1)
         w = np.where(e <= huber_px, 1.0, huber_px / np.maximum(e, 1e-12))
-        # d proj / d P (m, 2, 3), d P / d omega = -[Y]x for R <- exp(omega) R
+        # d proj / d P (m, 2, 3), for K with a zero last row but its 1 (skew allowed)
         Jp = np.zeros((len(z), 2, 3))
         Jp[:, 0, 0] = fx / z
-        Jp[:, 0, 2] = -fx * P[:, 0] / z**2
+        Jp[:, 0, 1] = sk / z
+        Jp[:, 0, 2] = -(fx * P[:, 0] + sk * P[:, 1]) / z**2
         Jp[:, 1, 1] = fy / z
         Jp[:, 1, 2] = -fy * P[:, 1] / z**2
-        skew = np.zeros((len(z), 3, 3))
-        skew[:, 0, 1], skew[:, 0, 2] = Y[:, 2], -Y[:, 1]
-        skew[:, 1, 0], skew[:, 1, 2] = -Y[:, 2], Y[:, 0]
-        skew[:, 2, 0], skew[:, 2, 1] = Y[:, 1], -Y[:, 0]
-        J = Jp @ skew  # (m, 2, 3): -[Y]x omega == omega x Y, i.e. [[0, Yz, -Yy], ...]
+        # R <- exp(omega) R moves P by omega x Y = -[Y]x omega
+        cross = np.zeros((len(z), 3, 3))
+        cross[:, 0, 1], cross[:, 0, 2] = Y[:, 2], -Y[:, 1]
+        cross[:, 1, 0], cross[:, 1, 2] = -Y[:, 2], Y[:, 0]
+        cross[:, 2, 0], cross[:, 2, 1] = Y[:, 1], -Y[:, 0]
+        J = Jp @ cross  # (m, 2, 3)
         A = np.einsum("m,mij,mik->jk", w, J, J)
         b = np.einsum("m,mij,mi->j", w, J, r)
         try:

@@ -50,6 +50,11 @@ def test_refine_rotation_turns_about_the_fixed_centre(rng) -> None:
     assert rot_err_deg(start[:3, :3], T[:3, :3]) > 8
     clean = refine_rotation(start, K, uv[~out], pts[~out], center)
     assert rot_err_deg(clean[:3, :3], T[:3, :3]) < 0.1
+    Ks = K.copy()
+    Ks[0, 1] = 25.0  # a skewed camera: the Jacobian must follow it
+    uvs = pc[~out] @ Ks.T
+    skewed = refine_rotation(start, Ks, uvs[:, :2] / uvs[:, 2:], pts[~out], center)
+    assert rot_err_deg(skewed[:3, :3], T[:3, :3]) < 0.01
     got = refine_rotation(start, K, uv, pts, center)
     assert rot_err_deg(got[:3, :3], T[:3, :3]) < 1.0  # Huber is not redescending: a little bias remains
     np.testing.assert_allclose(got[:3, :3] @ center + got[:3, 3], start[:3, :3] @ center + start[:3, 3], atol=1e-12)
