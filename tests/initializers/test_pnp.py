@@ -15,13 +15,19 @@ from pgpose.initializers.solve import refine_rotation
 from pgpose.templates import look_at
 
 
-def test_solve_pnp_recovers_pose_with_noise_and_outliers(rng) -> None:
+def _points_scene(rng, n: int):
+    """A camera looking at ``n`` random object points: ``T, K, pts (n, 3), pc (n, 3) camera-frame, uv (n, 2)``."""
     T = look_at(np.array([0.2, -0.3, 0.25]), np.zeros(3), np.array([0.0, 0, 1]))
     K = np.array([[300.0, 0, 70.0], [0, 310.0, 60.0], [0, 0, 1]])
-    pts = rng.uniform(-0.05, 0.05, (200, 3))
+    pts = rng.uniform(-0.05, 0.05, (n, 3))
     pc = pts @ T[:3, :3].T + T[:3, 3]
     uv = pc @ K.T
-    uv = uv[:, :2] / uv[:, 2:] + rng.normal(0, 0.5, (200, 2))
+    return T, K, pts, pc, uv[:, :2] / uv[:, 2:]
+
+
+def test_solve_pnp_recovers_pose_with_noise_and_outliers(rng) -> None:
+    T, K, pts, _, uv = _points_scene(rng, 200)
+    uv = uv + rng.normal(0, 0.5, (200, 2))
     out = rng.random(200) < 0.4
     uv[out] = rng.uniform(0, 128, (out.sum(), 2))
     sol = solve_pnp(uv, pts, K, threshold_px=3.0, seed=1)
@@ -35,12 +41,8 @@ def test_solve_pnp_recovers_pose_with_noise_and_outliers(rng) -> None:
 
 
 def test_refine_rotation_turns_about_the_fixed_centre(rng) -> None:
-    T = look_at(np.array([0.2, -0.3, 0.25]), np.zeros(3), np.array([0.0, 0, 1]))
-    K = np.array([[300.0, 0, 70.0], [0, 310.0, 60.0], [0, 0, 1]])
-    pts = rng.uniform(-0.05, 0.05, (300, 3))
-    pc = pts @ T[:3, :3].T + T[:3, 3]
-    uv = pc @ K.T
-    uv = uv[:, :2] / uv[:, 2:] + rng.normal(0, 0.3, (300, 2))
+    T, K, pts, pc, uv = _points_scene(rng, 300)
+    uv = uv + rng.normal(0, 0.3, (300, 2))
     out = rng.random(300) < 0.3
     uv[out] += rng.uniform(-40, 40, (out.sum(), 2))  # gross outliers: the Huber weights must hold
     center = np.array([0.01, -0.02, 0.005])
