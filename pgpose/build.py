@@ -22,6 +22,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -310,7 +311,7 @@ def build_object(
         object_name=name,
         variant=resolved.to_dict(),
         seed=seed,
-        source=str(obj.path),
+        source=str(Path(obj.path).resolve()),  # absolute: `pgpose render` reads it from anywhere
         intrinsics=ref.K,
         box3d=obj.box3d,
         diameter=obj.diameter,

@@ -7,7 +7,9 @@ object diameters, so rotation and translation steps have comparable scales for A
 
 The loss (weights in :class:`GSRefinerConfig`) sums
 
-* a silhouette term (squared difference of the rendered alpha and the query mask),
+* a silhouette term (squared difference of the rendered alpha and the query mask; opacity
+  rendered outside the mask weighs ``silhouette_outside_weight`` of mask left uncovered, since
+  an occluder can hide part of the object from the mask but never adds to it),
 * a geometric term (chamfer distance of the rendered silhouette edges to the query mask's edges,
   from a distance transform: it pulls from afar where the silhouettes do not overlap),
 * a keypoint term, when the initialiser hands over its PnP inliers (``matches``): their robust
@@ -72,6 +74,11 @@ class GSRefinerConfig:
     lr_rotation: float = cfg_field(0.02, "Adam learning rate of the rotation increment (radians)")
     lr_translation: float = cfg_field(0.01, "Adam learning rate of the translation increment (object diameters)")
     silhouette_weight: float = cfg_field(1.0, "weight of the silhouette (dice) term")
+    silhouette_outside_weight: float = cfg_field(0.25, "weight of rendered opacity outside the query mask relative "
+                                                       "to mask left uncovered, in the silhouette term (occluders hide "
+                                                       "object, never add it; 1.0: symmetric, 76.7 % refined ADD(S) "
+                                                       "on the default-profile ablation records, 0.5: 77.5, 0.25: "
+                                                       "80.0, 0.1: 79.2)")
     edge_weight: float = cfg_field(5.0, "weight of the geometric term (edge chamfer, fraction of the crop side)")
     keypoint_weight: float = cfg_field(0.0, "weight of the keypoint term (robust reprojection error of the PnP inliers, "
                                             "fraction of the crop side); 0: matches ignored (20 was neutral on the benchmark)")
@@ -100,6 +107,8 @@ class GSRefinerConfig:
         if len(self.again_sizes) != len(self.again_iterations) or not self.again_sizes:
             raise ConfigError(f"refiner 'gs': again_sizes {self.again_sizes} and again_iterations "
                               f"{self.again_iterations} need the same, non-zero length")
+        if not self.silhouette_outside_weight > 0:
+            raise ConfigError(f"refiner 'gs': silhouette_outside_weight must be > 0, got {self.silhouette_outside_weight}")
         if self.keypoint_weight < 0:
             raise ConfigError(f"refiner 'gs': keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.photometric not in PHOTOMETRIC_MODELS:
@@ -140,7 +149,7 @@ class GSRefiner:
               dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
               ) -> tuple[torch.Tensor, dict[str, float]]:
         out = self._render(T.float(), K, size)
-        l_sil = silhouette_loss(out["alpha"], mask)
+        l_sil = silhouette_loss(out["alpha"], mask, self.cfg.silhouette_outside_weight)
         l_edge = edge_loss(out["alpha"], dist)
         rgb = blur(out["rgb"], self.cfg.photometric_blur)
         if self.cfg.photometric == "relit":

@@ -8,17 +8,22 @@ import torch
 import torch.nn.functional as F
 
 
-def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor, outside_weight: float = 1.0) -> torch.Tensor:
     """Silhouette term: squared difference of rendered alpha and (soft) mask over the mask area.
 
-    ``sum (a - m)^2 / sum m``: 0 when they agree, ~2 when they do not overlap at all; unlike a
+    ``sum w (a - m)^2 / sum m``: 0 when they agree, ~2 when they do not overlap at all; unlike a
     soft dice it is minimal exactly at ``a = m``, so blurred silhouette borders do not bias the
-    pose (e.g. towards a smaller, farther object).
+    pose (e.g. towards a smaller, farther object). ``w = m + outside_weight (1 - m)``: below 1,
+    rendered opacity outside the mask costs less than mask left uncovered, as where an occluder
+    hides part of the object (the visible mask lies inside the silhouette, not the reverse).
 
     Shape:
         alpha (H, W), mask (H, W) -> ()
     """
-    return ((alpha - mask) ** 2).sum() / (mask.sum() + 1.0)
+    d2 = (alpha - mask) ** 2
+    if outside_weight != 1.0:
+        d2 = d2 * (mask + outside_weight * (1.0 - mask))
+    return d2.sum() / (mask.sum() + 1.0)
 
 
 def blur(image: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:

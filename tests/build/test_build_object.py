@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ def test_build_writes_a_complete_record(tiny_object, tiny_overrides, tmp_path):
     meta = json.loads((rec.path / "meta.json").read_text())
     assert meta["variant"]["components"]["representation"] == "pgs"
     assert meta["seed"] == 0 and meta["format_version"] == 1 and "fit" in meta["timings"]
+    assert meta["source"] == str(Path(tiny_object).resolve())  # absolute, whatever the working directory
     assert rec.gaussians.num > 0 and len(rec.points) > 0
     # G(0) trained at train_size (40), the planar rounds at planar_train_size (48 <= the 64 px frames)
     assert meta["info"]["fit"]["planar_train_size"] == 48

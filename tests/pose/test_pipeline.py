@@ -192,7 +192,8 @@ def _half_turn(record, axis: int) -> np.ndarray:
 
 def test_flip_check_turns_a_pose_its_render_cannot_explain(toy_record, frame) -> None:
     img, mask, K, T = frame
-    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    # the toy box's wrong turn scores 0.25-0.31 (relit misfit) after the short FAST refinement
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST, flip_check=0.2)
     crop = pipe.crop_for(K, mask_bbox(mask))
     ci, cm = cut(img, crop), cut(mask, crop)
     S = _half_turn(toy_record, 2)  # the box's shape is symmetric under it, its faces' colours are not

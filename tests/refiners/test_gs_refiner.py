@@ -228,3 +228,35 @@ def test_refining_again_runs_only_the_again_stages(toy_record, scene) -> None:
     with pytest.raises(ConfigError, match=">= 8 px"):
         GSRefiner(GSRefinerConfig(again_sizes=[4], again_iterations=[5]))
     assert accepts_keyword(ref, "again") and not accepts_keyword(registry.build("refiner", "none"), "again")
+
+
+def test_silhouette_loss_weighs_opacity_outside_the_mask() -> None:
+    m = torch.zeros(16, 16, dtype=torch.float64)
+    m[4:12, 4:12] = 1
+    spill = m.clone()
+    spill[4:12, 12:14] = 1  # 16 px rendered outside the mask
+    hole = m.clone()
+    hole[4:12, 4:6] = 0  # 16 px of mask left uncovered
+    denom = float(m.sum()) + 1.0
+    assert float(silhouette_loss(spill, m)) == pytest.approx(16 / denom)
+    assert float(silhouette_loss(spill, m, 0.25)) == pytest.approx(0.25 * 16 / denom)
+    assert float(silhouette_loss(hole, m, 0.25)) == pytest.approx(16 / denom)
+    a = torch.rand(8, 8, dtype=torch.float64, requires_grad=True)
+    soft = torch.rand(8, 8, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda x: silhouette_loss(x, soft, 0.25), (a,))
+
+
+def test_outside_weight_keeps_the_pose_behind_an_occluder(toy_record, scene) -> None:
+    img, mask, T_gt = scene
+    ys, xs = np.nonzero(mask)
+    occluded = mask.copy()
+    occluded[:, : int(np.percentile(xs, 20))] = False  # an occluder hides the left fifth of the object
+    errors = {}
+    for w in (1.0, 0.25):
+        ref = GSRefiner(GSRefinerConfig(sizes=[128], iterations=[30], silhouette_outside_weight=w))
+        ref.attach(toy_record)
+        errors[w] = _errors(ref.refine(img, K, occluded, T_gt).T_cam_obj, T_gt)
+    # symmetric (1.0): the object slides off the occluder (~0.2 diameters); 0.25: less than half of it
+    assert errors[0.25][1] < 0.5 * errors[1.0][1] and errors[0.25][0] < errors[1.0][0], errors
+    with pytest.raises(ConfigError, match="silhouette_outside_weight"):
+        GSRefinerConfig(silhouette_outside_weight=0.0).check()
