@@ -16,11 +16,14 @@ def render(
     key: str = typer.Option(None, "--key", help="Record key (default: the newest record of the object)."),
     views: int = typer.Option(6, "--views", help="Reference views to render (farthest-point keyframes)."),
     size: int = typer.Option(256, "--size", help="Longer image side of the renders in pixels."),
+    data: Path = typer.Option(None, "--data", help="Object folder the record was built from (default: the folder "
+                                                 "the record names; give it where the data has moved)."),
 ) -> None:
     """Render reference views of a record: RGB, planar depth and normals, plus a contact sheet."""
     import torch
 
     from pgpose.data.onepose import read_object
+    from pgpose.errors import DataError
     from pgpose.render import rasterize
     from pgpose.representations.keyframes import fps_views
     from pgpose.types import Camera
@@ -28,7 +31,11 @@ def render(
 
     rec = open_store(store).load(object_name, key)
     g = rec.gaussians
-    obj = read_object(Path(rec.meta.source))
+    src = Path(data) if data is not None else Path(rec.meta.source)
+    if not src.is_dir():
+        raise DataError(src, f"object folder of record {rec.path} not found (moved, or the record was built "
+                             "elsewhere); pass --data OBJ_DIR")
+    obj = read_object(src)
     frames = obj.reference.frames
     idx = fps_views(np.stack([f.T_cam_obj for f in frames]), views)
     rows: dict[str, list[np.ndarray]] = {"reference": [], "render": [], "depth": [], "normal": []}

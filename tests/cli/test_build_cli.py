@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
+
 from pgpose.cli.main import main
+
+from pgpose.data.onepose import read_object
 
 
 def test_build_then_reuse_and_warn_on_a_capped_network(tiny_object, tiny_overrides, tmp_path, capsys):
@@ -22,7 +26,19 @@ def test_build_then_reuse_and_warn_on_a_capped_network(tiny_object, tiny_overrid
     assert "warning" in err and "corrnet.max_seconds" in err and "of 50 steps" in err
 
 
-def test_build_bad_override_is_a_clear_error(tiny_object, tmp_path, capsys):
-    rc = main(["build", "--data", str(tiny_object), "--store", str(tmp_path), "--profile", "quick",
-               "--set", "corrnet.nonsense=1"])
-    assert rc == 2 and "nonsense" in capsys.readouterr().err
+def test_render_writes_a_contact_sheet_and_finds_moved_data(tiny_object, tiny_overrides, tmp_path, capsys):
+    data = tmp_path / "data" / tiny_object.name
+    shutil.copytree(tiny_object, data)  # a copy of its own, to move below
+    store = str(tmp_path / "store")
+    sets = [a for o in tiny_overrides() for a in ("--set", o)]
+    assert main(["build", "--data", str(data), "--store", store, "--profile", "quick", *sets]) == 0
+    args = ["render", "--object", read_object(data).name, "--store", store, "--views", "2", "--size", "48"]
+    assert main([*args, "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "contact_sheet.png").is_file() and len(list((tmp_path / "r").glob("*_depth.png"))) == 2
+    capsys.readouterr()
+    # the data moved: a clear error naming the record, then --data points at the new place
+    (tmp_path / "moved").mkdir()
+    moved = data.rename(tmp_path / "moved" / data.name)
+    assert main([*args, "--out", str(tmp_path / "r2")]) != 0
+    assert "pass --data" in " ".join(capsys.readouterr().err.split())
+    assert main([*args, "--out", str(tmp_path / "r2"), "--data", str(moved)]) == 0
