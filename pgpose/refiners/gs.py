@@ -73,7 +73,7 @@ class GSRefinerConfig:
     again_iterations: list[int] = cfg_field([20], "maximum Adam steps per stage of such a refinement")
     lr_rotation: float = cfg_field(0.02, "Adam learning rate of the rotation increment (radians)")
     lr_translation: float = cfg_field(0.01, "Adam learning rate of the translation increment (object diameters)")
-    silhouette_weight: float = cfg_field(1.0, "weight of the silhouette (dice) term")
+    silhouette_weight: float = cfg_field(1.0, "weight of the silhouette term")
     silhouette_outside_weight: float = cfg_field(0.25, "weight of rendered opacity outside the query mask relative "
                                                        "to mask left uncovered, in the silhouette term (occluders hide "
                                                        "object, never add it; 1.0: symmetric, 76.7 % refined ADD(S) "

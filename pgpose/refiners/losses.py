@@ -11,7 +11,7 @@ import torch.nn.functional as F
 def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor, outside_weight: float = 1.0) -> torch.Tensor:
     """Silhouette term: squared difference of rendered alpha and (soft) mask over the mask area.
 
-    ``sum w (a - m)^2 / sum m``: 0 when they agree, ~2 when they do not overlap at all; unlike a
+    ``sum w (a - m)^2 / sum m``: 0 when they agree, ~1 + outside_weight when they do not overlap; unlike a
     soft dice it is minimal exactly at ``a = m``, so blurred silhouette borders do not bias the
     pose (e.g. towards a smaller, farther object). ``w = m + outside_weight (1 - m)``: below 1,
     rendered opacity outside the mask costs less than mask left uncovered, as where an occluder
