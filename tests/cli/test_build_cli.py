@@ -42,3 +42,9 @@ def test_render_writes_a_contact_sheet_and_finds_moved_data(tiny_object, tiny_ov
     assert main([*args, "--out", str(tmp_path / "r2")]) != 0
     assert "pass --data" in " ".join(capsys.readouterr().err.split())
     assert main([*args, "--out", str(tmp_path / "r2"), "--data", str(moved)]) == 0
+
+
+def test_build_bad_override_is_a_clear_error(tiny_object, tmp_path, capsys):
+    rc = main(["build", "--data", str(tiny_object), "--store", str(tmp_path), "--profile", "quick",
+               "--set", "corrnet.nonsense=1"])
+    assert rc == 2 and "nonsense" in capsys.readouterr().err
