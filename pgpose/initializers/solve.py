@@ -6,8 +6,10 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import torch
 
 from pgpose.errors import ConfigError, ShapeError
+from pgpose.geometry.so3 import skew
 
 #: PnP solvers by name (the minimal solver inside RANSAC).
 SOLVERS = {"epnp": cv2.SOLVEPNP_EPNP, "sqpnp": cv2.SOLVEPNP_SQPNP, "ap3p": cv2.SOLVEPNP_AP3P, "p3p": cv2.SOLVEPNP_P3P}
@@ -168,11 +170,7 @@ def refine_rotation(
         Jp[:, 1, 1] = fy / z
         Jp[:, 1, 2] = -fy * P[:, 1] / z**2
         # R <- exp(omega) R moves P by omega x Y = -[Y]x omega
-        cross = np.zeros((len(z), 3, 3))
-        cross[:, 0, 1], cross[:, 0, 2] = Y[:, 2], -Y[:, 1]
-        cross[:, 1, 0], cross[:, 1, 2] = -Y[:, 2], Y[:, 0]
-        cross[:, 2, 0], cross[:, 2, 1] = Y[:, 1], -Y[:, 0]
-        J = Jp @ cross  # (m, 2, 3)
+        J = Jp @ -skew(torch.from_numpy(Y)).numpy()  # (m, 2, 3)
         A = np.einsum("m,mij,mik->jk", w, J, J)
         b = np.einsum("m,mij,mi->j", w, J, r)
         try:
