@@ -58,7 +58,22 @@ class VariantSpec:
     overrides: tuple[str, ...] = ()
 
 
-#: The paper's Table 2 rows, plus a row using classical SIFT correspondences.
+#: Overrides of the ``face-planes`` variant: planar GS for planar-dominant objects (see
+#: :mod:`pgpose.representations.pgs`): loose plane detection, each plane laid at the 5 %
+#: quantile of its points along its normal (through the face's carved edges, not its hull
+#: bulge), lambda_plane 1. Wedge median depth error 1.76 -> 1.20 % of the diameter, box and
+#: wedge 33 % below vanilla (README, Reconstruction).
+FACE_PLANES: tuple[str, ...] = (
+    "representation.planes.distance_threshold=0.05",
+    "representation.planes.normal_threshold_deg=25",
+    "representation.planes.merge_angle_deg=15",
+    "representation.planes.offset_quantile=0.05",
+    "representation.assign_distance=0.06",
+    "representation.coplanarity_weight=1.0",
+)
+
+#: The paper's Table 2 rows, plus a row using classical SIFT correspondences and one with the
+#: face planes.
 NAMED: dict[str, VariantSpec] = {
     v.name: v
     for v in [
@@ -76,6 +91,8 @@ NAMED: dict[str, VariantSpec] = {
         VariantSpec("pnp-sift", "PnP with classical SIFT correspondences instead of the learned ones",
                     {"representation": "pgs", "initializer": "pnp", "refiner": "gs"},
                     ("initializer.features=sift",)),
+        VariantSpec("face-planes", "planar GS with planes through the faces' edges (planar-dominant objects)",
+                    {"representation": "pgs", "initializer": "pnp", "refiner": "gs"}, FACE_PLANES),
     ]
 }
 

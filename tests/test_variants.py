@@ -94,3 +94,16 @@ def test_require_subset(fake_registry: Registry) -> None:
     assert v.components["initializer"] == "magic" and v.configs["initializer"] == {}
     with pytest.raises(UnknownComponentError):
         variants.resolve("pgs+magic+gs")
+
+
+def test_face_planes_variant_is_full_with_its_overrides() -> None:
+    """The real registry: ``face-planes`` changes only planar GS's plane settings."""
+    full, faces = variants.resolve("full"), variants.resolve("face-planes")
+    assert faces.components == full.components
+    rep, rep_full = faces.configs["representation"], full.configs["representation"]
+    assert rep["planes"]["offset_quantile"] == 0.05 and rep_full["planes"]["offset_quantile"] is None
+    assert rep["coplanarity_weight"] == 1.0 and rep["assign_distance"] == 0.06
+    changed = {k for k in rep if rep[k] != rep_full[k]}
+    assert changed == {"planes", "coplanarity_weight", "assign_distance"}
+    assert {k: v for k, v in faces.configs.items() if k != "representation"} == \
+        {k: v for k, v in full.configs.items() if k != "representation"}

@@ -16,6 +16,13 @@ Following the paper (and PGSR where the paper is terse):
 
 The ``no-coplanarity`` ablation is this component with ``coplanarity_weight=0``: Gaussians are
 still flattened and normal-consistent, but not pulled onto the detected planes.
+
+:data:`pgpose.variants.FACE_PLANES` (the ``face-planes`` variant) is a configuration for planar-dominant
+objects: plane detection loose enough that a face the silhouettes leave bulging (on the visual
+hull, e.g. a slope seen only from above) is one plane, each plane laid at a low quantile of its
+points along its normal, through the face's carved edges, instead of through their centroid
+(``planes.offset_quantile``), and a coplanarity weight strong enough to move the Gaussians there.
+It is not the default: on curved objects the loose planes are chords of the surface.
 """
 
 from __future__ import annotations

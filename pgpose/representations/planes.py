@@ -14,6 +14,14 @@ are mainly local". :func:`detect_planes` therefore works seed by seed:
 Finally planes with nearly equal normals and offsets are merged and refit. Each plane's normal is
 the eigenvector of the smallest eigenvalue of its inliers' covariance (paper), oriented to agree
 with its points' normals. Planes are ``n . x + d = 0`` with unit ``n`` and ``d = -n . c``.
+
+With ``offset_quantile`` set, each plane is then moved along its normal to that quantile of its
+inliers' signed distances (the centroid moves, the normal and the in-plane extent stay). A
+cloud fused from Gaussians that the masks bound lies on the visual hull wherever no reference
+silhouette touches a face: there it bulges *outwards* from the true face (a roof over a sloped
+face seen from above only), never inwards, while the face's edges, which silhouettes do
+carve, lie on it. A low quantile therefore lays the plane through those edges rather than
+through the middle of the bulge.
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pgpose.config import cfg_field
-from pgpose.errors import RecordError, ShapeError
+from pgpose.errors import ConfigError, RecordError, ShapeError
 from pgpose.representations.pointcloud import as_numpy, estimate_normals
 
 PLANES_FORMAT = "pgpose-planes"
@@ -48,6 +56,9 @@ class PlaneDetectionConfig:
     max_planes: int = cfg_field(256, "stop after this many planes")
     max_seed_failures: int = cfg_field(64, "stop after this many consecutive seeds that give no plane")
     normal_k: int = cfg_field(16, "neighbours for PCA point normals when the cloud has none")
+    offset_quantile: float | None = cfg_field(
+        None, "place each plane at this quantile of its inliers' signed distances along its outward normal instead of "
+              "through their centroid (None: through the centroid, the least-squares plane); see detect_planes")
     seed: int = cfg_field(0, "random seed for seeds and RANSAC samples")
 
 
@@ -317,6 +328,8 @@ def detect_planes(points, normals=None, cfg: PlaneDetectionConfig | None = None,
         - normals: (N, 3)
     """
     cfg = cfg or PlaneDetectionConfig()
+    if cfg.offset_quantile is not None and not 0.0 <= cfg.offset_quantile <= 1.0:
+        raise ConfigError(f"detect_planes: offset_quantile must be in [0, 1] or None, got {cfg.offset_quantile}")
     P = as_numpy(points, "detect_planes.points", (None, 3))
     n = len(P)
     empty = PlaneSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 2, 3)), np.zeros((0, 4)), np.full(n, -1))
@@ -363,7 +376,7 @@ def detect_planes(points, normals=None, cfg: PlaneDetectionConfig | None = None,
         n_planes += 1
         failures = 0
     labels = _merge(X, labels, n_planes, thr, np.cos(np.deg2rad(cfg.merge_angle_deg)))
-    return _build(X, Nrm, labels, origin)
+    return _build(X, Nrm, labels, origin, cfg.offset_quantile)
 
 
 def _ransac(X: np.ndarray, N: np.ndarray, thr: float, cos_t: float, iters: int, rng: np.random.Generator) -> np.ndarray | None:
@@ -437,8 +450,11 @@ def _merge(X: np.ndarray, labels: np.ndarray, p: int, thr: float, cos_merge: flo
     return out
 
 
-def _build(X: np.ndarray, N: np.ndarray, labels: np.ndarray, origin: np.ndarray) -> PlaneSet:
-    """Refit every plane from its inliers and relabel planes by decreasing size."""
+def _build(X: np.ndarray, N: np.ndarray, labels: np.ndarray, origin: np.ndarray,
+           offset_quantile: float | None = None) -> PlaneSet:
+    """Refit every plane from its inliers and relabel planes by decreasing size; with
+    ``offset_quantile``, move each along its normal to that quantile of its inliers' signed
+    distances."""
     ids, counts = np.unique(labels[labels >= 0], return_counts=True)
     order = ids[np.argsort(-counts, kind="stable")]
     remap = np.full(labels.max() + 2 if len(labels) else 1, -1, dtype=np.int64)
@@ -450,6 +466,8 @@ def _build(X: np.ndarray, N: np.ndarray, labels: np.ndarray, origin: np.ndarray)
         c, nrm, ax, _ = _fit(pts)
         if (N[new_labels == i] @ nrm).sum() < 0:
             nrm = -nrm
+        if offset_quantile is not None:
+            c = c + nrm * float(np.quantile((pts - c) @ nrm, offset_quantile))
         uv = (pts - c) @ ax.T
         normals.append(nrm)
         centroids.append(c + origin)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pgpose.errors import RecordError
+from pgpose.errors import ConfigError, RecordError
 from pgpose.representations.planes import PlaneDetectionConfig, PlaneSet, detect_planes, plane_change
 
 SIZE = np.array([0.2, 0.15, 0.1])
@@ -89,3 +89,32 @@ def test_large_cloud_finds_the_six_faces():
 def test_too_few_points():
     planes = detect_planes(np.zeros((10, 3)))
     assert len(planes) == 0 and np.all(planes.labels == -1)
+
+
+def roof_cloud(n: int = 6000, height: float = 0.006, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A face z = 0 over 0.2 x 0.1 m under a tent-shaped outward bulge (as a visual hull leaves
+    over a face no silhouette touches): zero at the edges y = +-0.05, ``height`` along y = 0."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform([-0.1, -0.05], [0.1, 0.05], (n, 2))
+    z = height * (1 - np.abs(xy[:, 1]) / 0.05) + rng.normal(0, 0.0003, n)
+    nrm = np.stack([np.zeros(n), np.sign(xy[:, 1]) * height / 0.05, np.ones(n)], 1)
+    return np.column_stack([xy, z]), nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def test_offset_quantile_lays_a_bulging_face_through_its_edges():
+    pts, nrm = roof_cloud()
+    loose = dict(distance_threshold=0.05, normal_threshold_deg=25.0, merge_angle_deg=15.0)
+    ls = detect_planes(pts, nrm, PlaneDetectionConfig(**loose), diameter=0.2)
+    low = detect_planes(pts, nrm, PlaneDetectionConfig(**loose, offset_quantile=0.05), diameter=0.2)
+    assert len(ls) == len(low) == 1  # the whole roof is one plane
+    np.testing.assert_allclose(low.normals, ls.normals)
+    np.testing.assert_allclose(low.bounds, ls.bounds)
+    # the least-squares plane sits in the middle of the bulge, the 5 % quantile near the true face z = 0
+    z_ls, z_low = -ls.offsets[0] * ls.normals[0, 2], -low.offsets[0] * low.normals[0, 2]
+    assert z_ls > 0.0025
+    assert abs(z_low) < 0.001
+
+
+def test_offset_quantile_out_of_range():
+    with pytest.raises(ConfigError, match="offset_quantile"):
+        detect_planes(box_cloud(600, 0.0), cfg=PlaneDetectionConfig(offset_quantile=1.5))
