@@ -55,14 +55,15 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except typer.Exit as e:
         return e.exit_code
-    except Exception as e:  # click usage errors and the like
-        import click
-
-        if isinstance(e, click.exceptions.ClickException):
-            e.show()
-            return e.exit_code
-        if isinstance(e, click.exceptions.Abort):
-            return 130
+    except typer.Abort:
+        return 130
+    except Exception as e:  # usage errors and the like
+        # Usage errors are click's ClickException, or typer's own copy of it where typer no longer
+        # depends on click (0.2x): both show themselves and carry an exit code.
+        show, code = getattr(e, "show", None), getattr(e, "exit_code", None)
+        if callable(show) and isinstance(code, int):
+            show()
+            return code
         if os.environ.get("PGPOSE_DEBUG"):
             raise
         typer.secho(f"internal error: {type(e).__name__}: {e} (set PGPOSE_DEBUG=1 for a traceback)", fg="red", err=True)
