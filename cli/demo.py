@@ -20,6 +20,8 @@ def demo(
     frames_ref: int = typer.Option(60, "--frames-ref", help="Reference frames per demo object."),
     frames_test: int = typer.Option(16, "--frames-test", help="Test frames per demo object."),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes estimating frames in parallel (0: one per CPU core)."),
+    size: int = typer.Option(256, "--size", min=32, help="Crop size of the synthetic frames in pixels."),
+    set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE for the builds and the estimation (repeatable)."),
 ) -> None:
     """Synthesise the demo objects, build their records, estimate the test frames, report ADD(S).
 
@@ -27,7 +29,7 @@ def demo(
     RGB/depth/normal renders under ``--out``.
     """
     from pgpose.cli.evaluate import print_summary
-    from pgpose.cli.render import render
+    from pgpose.cli.render import write_renders
 
     from pgpose.data.synth import generate
     from pgpose.data.validate import check_dataset
@@ -40,21 +42,21 @@ def demo(
     data = out / "data"
     store = RecordStore(out / "records")
     err_console.rule("1/3 synthesise the demo objects")
-    dirs = generate(data, len(DEMO_SHAPES), seed, frames_ref, frames_test, 256, shapes=DEMO_SHAPES, progress=True)
+    dirs = generate(data, len(DEMO_SHAPES), seed, frames_ref, frames_test, size, shapes=DEMO_SHAPES, progress=True)
     report = check_dataset(data)
     if not report.ok:
         for p in report.problems:
             err_console.print(f"[red]{p}")
         raise typer.Exit(2)
     err_console.rule("2/3 build the records and estimate every test frame")
-    settings = EvalSettings(variant="full", seeds=[seed], profile=profile, query_masks="learned", overlays=6,
-                            workers=workers)
+    settings = EvalSettings(variant="full", overrides=list(set_), seeds=[seed], profile=profile, query_masks="learned",
+                            overlays=6, workers=workers)
     with stage_progress() as cb:
         res = run_eval(data, settings, store, out / "results", None, cb)
     err_console.rule("3/3 render the records")
     for b in res["builds"]:
         rec_path = Path(b["record"])
-        render(b["object"], out / "renders" / b["object"], store=out / "records", key=rec_path.name, views=6, size=256)
+        write_renders(store.load(b["object"], rec_path.name), out / "renders" / b["object"], views=6, size=256)
     print_summary(console, res["summary"], f"demo: full variant ({profile} profile), {len(dirs)} objects", 1)
     console.print(f"[bold green]demo done[/] in {time.perf_counter() - t0:.0f} s")
     console.print(f"  results   {out / 'results'}/results.md, results.json, results.csv, bop.csv")

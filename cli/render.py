@@ -20,6 +20,26 @@ def render(
                                                  "the record names; give it where the data has moved)."),
 ) -> None:
     """Render reference views of a record: RGB, planar depth and normals, plus a contact sheet."""
+    write_renders(open_store(store).load(object_name, key), out, views, size, data)
+
+
+def write_renders(rec, out: Path, views: int = 6, size: int = 256, data: Path | None = None) -> Path:
+    """Write RGB, planar-depth and normal renders of ``views`` reference views of record ``rec``
+    (an :class:`~pgpose.record.ObjectRecord`) and their contact sheet under ``out``.
+
+    Args:
+        rec: the record.
+        out: output folder.
+        views: reference views rendered (farthest-point keyframes).
+        size: longer image side of the renders in pixels.
+        data: the object folder the record was built from; default the folder the record names.
+
+    Returns:
+        The contact sheet's path.
+
+    Raises:
+        DataError: the object folder is gone.
+    """
     import torch
 
     from pgpose.data.onepose import read_object
@@ -29,7 +49,6 @@ def render(
     from pgpose.types import Camera
     from pgpose.viz import colorize_depth, image_grid, normals_to_rgb, write_png
 
-    rec = open_store(store).load(object_name, key)
     g = rec.gaussians
     src = Path(data) if data is not None else Path(rec.meta.source)
     if not src.is_dir():
@@ -59,6 +78,7 @@ def render(
     sheet = image_grid([(k, v) for k, v in rows.items()])
     write_png(out / "contact_sheet.png", sheet)
     err_console.print(f"wrote {3 * len(idx)} renders and {out / 'contact_sheet.png'} from record {rec.path}")
+    return out / "contact_sheet.png"
 
 
 def register(app: typer.Typer) -> None:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import shutil
 
 from pgpose.cli.main import main
+from pgpose.cli.render import write_renders
 
 from pgpose.data.onepose import read_object
+from pgpose.record import RecordStore
 
 
 def test_build_then_reuse_and_warn_on_a_capped_network(tiny_object, tiny_overrides, tmp_path, capsys):
@@ -42,6 +44,10 @@ def test_render_writes_a_contact_sheet_and_finds_moved_data(tiny_object, tiny_ov
     assert main([*args, "--out", str(tmp_path / "r2")]) != 0
     assert "pass --data" in " ".join(capsys.readouterr().err.split())
     assert main([*args, "--out", str(tmp_path / "r2"), "--data", str(moved)]) == 0
+    # the demo calls the renderer as a plain function, without typer filling in the options
+    rec = RecordStore(store).load(read_object(moved).name)
+    sheet = write_renders(rec, tmp_path / "r3", views=2, size=48, data=moved)
+    assert sheet.is_file() and len(list((tmp_path / "r3").glob("*_normal.png"))) == 2
 
 
 def test_build_bad_override_is_a_clear_error(tiny_object, tmp_path, capsys):
