@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
 from pgpose.cli._common import err_console, open_store
+
+if TYPE_CHECKING:
+    from pgpose.record import ObjectRecord
 
 
 def render(
@@ -23,9 +27,9 @@ def render(
     write_renders(open_store(store).load(object_name, key), out, views, size, data)
 
 
-def write_renders(rec, out: Path, views: int = 6, size: int = 256, data: Path | None = None) -> Path:
+def write_renders(rec: ObjectRecord, out: Path, views: int = 6, size: int = 256, data: Path | None = None) -> Path:
     """Write RGB, planar-depth and normal renders of ``views`` reference views of record ``rec``
-    (an :class:`~pgpose.record.ObjectRecord`) and their contact sheet under ``out``.
+    and their contact sheet under ``out``.
 
     Args:
         rec: the record.

@@ -61,8 +61,8 @@ class VariantSpec:
 #: Overrides of the ``face-planes`` variant: planar GS for planar-dominant objects (see
 #: :mod:`pgpose.representations.pgs`): loose plane detection, each plane laid at the 5 %
 #: quantile of its points along its normal (through the face's carved edges, not its hull
-#: bulge), lambda_plane 1. Wedge median depth error 1.76 -> 1.20 % of the diameter, box and
-#: wedge 33 % below vanilla (README, Reconstruction).
+#: bulge), lambda_plane 1. Wedge median depth error 1.76 -> 1.20 % of the diameter; box and
+#: wedge 35 % below vanilla (README, Reconstruction).
 FACE_PLANES: tuple[str, ...] = (
     "representation.planes.distance_threshold=0.05",
     "representation.planes.normal_threshold_deg=25",
