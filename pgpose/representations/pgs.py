@@ -22,7 +22,7 @@ objects: plane detection loose enough that a face the silhouettes leave bulging 
 hull, e.g. a slope seen only from above) is one plane, each plane laid at a low quantile of its
 points along its normal, through the face's carved edges, instead of through their centroid
 (``planes.offset_quantile``), and a coplanarity weight strong enough to move the Gaussians there.
-It is not the default: on curved objects the loose planes are chords of the surface.
+It is not the default: the poses do not gain from it, and on held-out objects lose (README).
 """
 
 from __future__ import annotations
