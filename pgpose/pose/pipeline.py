@@ -162,7 +162,8 @@ class PosePipeline:
         timings["crop"] = time.perf_counter() - t
         if crop_mask is None and self.locator.can_segment():
             t = time.perf_counter()
-            crop_mask, score = self.locator.segment_crop(crop_img)
+            prior = cut(loc.prob, crop) if loc.prob is not None else None
+            crop_mask, score = self.locator.segment_crop(crop_img, prior)
             timings["segmentation"] += time.perf_counter() - t
             notes.append(f"learned segmenter: crop mask score {score:.2f}")
         if crop_mask is not None and not crop_mask.any():

@@ -36,12 +36,14 @@ class Localisation:
         mask: (H, W) bool mask of the object in the image, or None.
         score: confidence of the segmenter (1 for a given mask).
         note: how it was obtained, or why not.
+        prob: (H, W) float32 object probabilities of the image from the localisation, or None.
     """
 
     bbox: tuple[float, float, float, float] | None
     mask: np.ndarray | None
     score: float
     note: str
+    prob: np.ndarray | None = None
 
 
 class QueryLocator:
@@ -73,16 +75,17 @@ class QueryLocator:
         if self.segmenter is None:
             why = self.unavailable or ("no mask given" if self.name == "dataset" else "segmentation disabled")
             return Localisation(None, None, 0.0, f"{why}: the whole image is used, without a mask")
-        bbox, score = self.segmenter.localize(image)
+        bbox, score, prob = self.segmenter.localize_map(image)
         if score <= 0.0:
             return Localisation(None, None, 0.0, "learned segmenter: object not found in the image")
-        return Localisation(bbox, None, float(score), f"learned segmenter: localised with score {score:.2f}")
+        return Localisation(bbox, None, float(score), f"learned segmenter: localised with score {score:.2f}", prob)
 
-    def segment_crop(self, crop: np.ndarray) -> tuple[np.ndarray, float]:
-        """Mask of the object in a working crop (learned segmenter only)."""
+    def segment_crop(self, crop: np.ndarray, prior: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """Mask of the object in a working crop (learned segmenter only); ``prior``: the
+        localisation's probabilities cut to the crop (see ``LearnedSegmenterConfig.prior_weight``)."""
         if self.segmenter is None:
             raise PgposeError("QueryLocator.segment_crop: no segmenter available")
-        mask, score = self.segmenter.segment(crop)
+        mask, score = self.segmenter.segment(crop, prior)
         return np.asarray(mask, bool), float(score)
 
 

@@ -369,6 +369,27 @@ def test_correspond_in_input_pixels(tmp_path, gaussians, tiny_weights):
     assert m2.shape == (60, 100) and m2.sum() > 0
     box, score = seg.localize(np.zeros((120, 160, 3), np.uint8))
     assert box == (0.0, 0.0, 160.0, 120.0) and score > 0.99
+    box2, score2, prob = seg.localize_map(np.zeros((120, 160, 3), np.uint8))
+    assert (box2, score2) == (box, score) and prob.shape == (120, 160) and prob.min() > 0.99
+
+
+def test_segment_blends_the_localisation_prior(tmp_path, gaussians, tiny_weights):
+    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
+    seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, prior_weight=0.5))
+    seg.attach(rec)
+    with torch.no_grad():  # an always-object network (probability ~0.993)
+        seg.model.net.head.weight.zero_()
+        seg.model.net.head.bias.copy_(torch.tensor([5.0, 0.1, 0.2, 0.3, 0.0]))
+    image = np.random.default_rng(1).integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    prior = np.ones((64, 96), np.float32)
+    prior[:, :40] = 0.0  # the localisation saw no object on the left
+    m, _ = seg.segment(image, prior)
+    assert not m[:, :40].any() and m[:, 40:].all()
+    assert seg.segment(image)[0].all()  # no prior: the crop's own mask
+    with pytest.raises(ShapeError, match="prior"):
+        seg.segment(image, prior[:10])
+    with pytest.raises(ConfigError, match="prior_weight"):
+        LearnedSegmenter(LearnedSegmenterConfig(prior_weight=1.5))
 
 
 def test_registered():
