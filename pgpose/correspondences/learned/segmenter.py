@@ -28,10 +28,10 @@ class LearnedSegmenterConfig:
     grabcut_fg: float = cfg_field(0.95, "GrabCut seed: probabilities at or above this are certain object")
     grabcut_bg: float = cfg_field(0.3, "GrabCut seed: probabilities at or below this are certain background")
     grabcut_agreement: float = cfg_field(0.5, "keep GrabCut's mask only if its IoU with the thresholded one reaches this")
-    prior_weight: float = cfg_field(0.5, "weight of the localisation's full-frame probabilities, cut to the crop, "
+    prior_weight: float = cfg_field(0.3, "weight of the localisation's full-frame probabilities, cut to the crop, "
                                          "averaged with the crop's own before thresholding (0: the crop's alone; "
-                                         "0.5 raised the mean mask IoU on two test sets from 0.920 / 0.896 to "
-                                         "0.929 / 0.929)")
+                                         "0 / 0.3 / 0.5: mean mask IoU 0.920 / 0.929 / 0.929 on the ablation "
+                                         "objects, 0.896 / 0.926 / 0.929 held-out, 0.908 / 0.932 / 0.913 demo)")
 
 
 def _check_image(image: np.ndarray, where: str) -> np.ndarray:
