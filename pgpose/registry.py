@@ -54,6 +54,7 @@ KINDS: dict[str, str] = {
     "rasterizer": "differentiable Gaussian rasterizer backend",
     "dataset": "dataset layout reader",
     "metric": "pose error metric",
+    "pipeline": "settings of the pose pipeline between its components (crop, query masks, hypotheses, flip check)",
 }
 
 #: Modules whose import registers the built-in components. Missing modules are skipped
@@ -69,6 +70,7 @@ BUILTIN_MODULES: list[str] = [
     "pgpose.refiners",
     "pgpose.data",
     "pgpose.eval.metrics",
+    "pgpose.pose.settings",
 ]
 
 

@@ -32,13 +32,14 @@ SLOTS: dict[str, str] = {
     "refiner": "refiner",
     "segmenter": "segmenter",
     "rasterizer": "rasterizer",
+    "pipeline": "pipeline",
 }
 
 #: Slots named by a composite string, in order.
 COMPOSITE_SLOTS = ("representation", "initializer", "refiner")
 
 #: Components used for slots a variant does not name.
-DEFAULTS: dict[str, str] = {"segmenter": "dataset", "rasterizer": "auto"}
+DEFAULTS: dict[str, str] = {"segmenter": "dataset", "rasterizer": "auto", "pipeline": "default"}
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ def fake_registry(monkeypatch: pytest.MonkeyPatch) -> Registry:
         ("segmenter", "dataset", None),
         ("segmenter", "box-grabcut", None),
         ("rasterizer", "auto", None),
+        ("pipeline", "default", None),
     ]:
         r.register(kind, name, config=cfg)(type(name, (), {"__init__": lambda self, c=None: None}))
     monkeypatch.setattr(registry, "make_config", r.make_config)

@@ -17,19 +17,21 @@ Steps of :meth:`PosePipeline.estimate`:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from pgpose.errors import ConfigError, ShapeError
+from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
 from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
+from pgpose.pose.settings import PipelineConfig
 from pgpose.refiners.base import accepts_keyword, accepts_matches
 from pgpose.segmenters.grabcut import grabcut_with_silhouette, mask_iou
 from pgpose.types import check_K
@@ -45,60 +47,40 @@ class PosePipeline:
             ``no-pnp``, ``pgs+retrieval+none`` ...); its initializer and refiner are used.
         query_segmenter: ``learned``, ``dataset`` or ``none`` (see :mod:`pgpose.pose.query`).
         overrides: ``slot.field=value`` overrides applied when ``variant`` is a string.
-        working_size: side of the square working crop in pixels.
-        margin: margin around the object's box on each side, as a fraction of its longer side.
-        hypothesis_tolerance: when the initialiser hands on several hypotheses, those whose
-            refined loss is within this fraction of the lowest are ranked by edge agreement
-            (:meth:`~pgpose.initializers.verify.SilhouetteScorer.orientation`); near-symmetric
-            flips have about the same loss. Used where the initialiser had no correspondences.
-        hypothesis_agreement: where it had, the hypothesis with the lowest
-            ``loss * (1 - hypothesis_agreement * agreement)`` wins, ``agreement`` being the share
-            of the correspondences its *refined* pose explains; 0 falls back to the rule above.
-        mask_rounds: where the pipeline segmented the query itself (no mask given), re-segment
-            the crop this many times after the refinement with the object's silhouette rendered
-            at the refined pose as the prior
-            (:func:`~pgpose.segmenters.grabcut.grabcut_with_silhouette`), and refine the chosen
-            pose again against the new mask (a refiner that takes ``again=True`` runs only its
-            fine stage); 0: the first mask stands. A given mask is trusted. Refined ADD(S) on
-            the ablation / held-out objects: 0 rounds 64.2 / 56.7 %, 1 (full refinement each)
-            67.5 / 60.8 %, 2 (fine stage only) 69.2 / 61.7 % in about the time of one full round.
-        flip_check: when the refined pose's relit score
-            (:meth:`~pgpose.initializers.verify.SilhouetteScorer.relit`: the share of the crop's
-            appearance its render cannot explain under any directional light) is above this, the
-            pose turned by each near-symmetry of the shape (the initialiser's ``flips``) is scored
-            too; if the best turn scores lower by more than ``flip_margin``, it is refined, and
-            kept if it still does after the refinement and its refined loss is within
-            ``flip_tolerance`` of the pose's. 1 (or more): never.
-        flip_margin: see ``flip_check``.
-        flip_tolerance: see ``flip_check``.
+        working_size, margin, hypothesis_tolerance, hypothesis_agreement, mask_rounds,
+        flip_check, flip_margin, flip_tolerance: override the variant's ``pipeline`` settings
+        (:class:`~pgpose.pose.settings.PipelineConfig`, where each is explained; ``--set
+        pipeline.KEY=VALUE`` on the command line); None keeps the variant's value.
 
     Raises:
         ConfigError / UnknownComponentError: a bad variant, override or query segmenter.
     """
 
     def __init__(self, record: Any, variant: ResolvedVariant | str = "full", query_segmenter: str = "learned",
-                 overrides: Sequence[str] = (), working_size: int = 128, margin: float = 0.15,
-                 hypothesis_tolerance: float = 0.3, hypothesis_agreement: float = 1.0, mask_rounds: int = 2,
-                 flip_check: float = 0.3, flip_margin: float = 0.15, flip_tolerance: float = 0.3) -> None:
+                 overrides: Sequence[str] = (), working_size: int | None = None, margin: float | None = None,
+                 hypothesis_tolerance: float | None = None, hypothesis_agreement: float | None = None,
+                 mask_rounds: int | None = None, flip_check: float | None = None, flip_margin: float | None = None,
+                 flip_tolerance: float | None = None) -> None:
         self.record = record
         self.variant = resolve(variant, list(overrides)) if isinstance(variant, str) else variant
-        self.working_size = int(working_size)
-        self.margin = float(margin)
-        self.hypothesis_tolerance = float(hypothesis_tolerance)
-        self.hypothesis_agreement = float(hypothesis_agreement)
-        if not 0.0 <= self.hypothesis_agreement <= 1.0:
-            raise ConfigError(f"PosePipeline: hypothesis_agreement must be in [0, 1], got {hypothesis_agreement}")
-        self.mask_rounds = int(mask_rounds)
-        if self.mask_rounds < 0:
-            raise ConfigError(f"PosePipeline: mask_rounds must be >= 0, got {mask_rounds}")
-        self.flip_check = float(flip_check)
-        self.flip_margin = float(flip_margin)
-        self.flip_tolerance = float(flip_tolerance)
-        if min(self.flip_check, self.flip_margin, self.flip_tolerance) < 0:
-            raise ConfigError(f"PosePipeline: flip_check, flip_margin and flip_tolerance must be >= 0, got "
-                              f"{flip_check}, {flip_margin} and {flip_tolerance}")
+        # a variant resolved before the pipeline slot existed (an older variant.json) has no settings
+        cfg = self.variant.config("pipeline") if "pipeline" in self.variant.components else PipelineConfig()
+        given = {"working_size": working_size, "margin": margin, "hypothesis_tolerance": hypothesis_tolerance,
+                 "hypothesis_agreement": hypothesis_agreement, "mask_rounds": mask_rounds, "flip_check": flip_check,
+                 "flip_margin": flip_margin, "flip_tolerance": flip_tolerance}
+        cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
+        cfg.check()
+        self.settings = cfg
+        self.working_size = int(cfg.working_size)
+        self.margin = float(cfg.margin)
+        self.hypothesis_tolerance = float(cfg.hypothesis_tolerance)
+        self.hypothesis_agreement = float(cfg.hypothesis_agreement)
+        self.mask_rounds = int(cfg.mask_rounds)
+        self.flip_check = float(cfg.flip_check)
+        self.flip_margin = float(cfg.flip_margin)
+        self.flip_tolerance = float(cfg.flip_tolerance)
         self._scorer: SilhouetteScorer | None = None
-        self.locator = QueryLocator(record, query_segmenter)
+        self.locator = QueryLocator(record, query_segmenter, cfg.query)
         self.initializer = self.variant.build("initializer")
         self.initializer.attach(record)
         self.refiner = self.variant.build("refiner")

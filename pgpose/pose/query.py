@@ -52,19 +52,21 @@ class QueryLocator:
     Args:
         record: the object record.
         name: one of :data:`QUERY_SEGMENTERS`.
+        cfg: :class:`~pgpose.correspondences.learned.LearnedSegmenterConfig` of the learned
+            segmenter (default: its defaults).
 
     Raises:
         ConfigError: unknown ``name``.
     """
 
-    def __init__(self, record: Any, name: str = "learned") -> None:
+    def __init__(self, record: Any, name: str = "learned", cfg: Any = None) -> None:
         if name not in QUERY_SEGMENTERS:
             raise ConfigError(f"unknown query segmenter {name!r}; known: {', '.join(QUERY_SEGMENTERS)}")
         self.name = name
         self.segmenter: Any = None
         self.unavailable: str | None = None
         if name == "learned":
-            self.segmenter, self.unavailable = _learned_segmenter(record)
+            self.segmenter, self.unavailable = _learned_segmenter(record, cfg)
 
     def can_segment(self) -> bool:
         """Whether a learned segmenter is available (:meth:`segment_crop` works)."""
@@ -89,7 +91,7 @@ class QueryLocator:
         return np.asarray(mask, bool), float(score)
 
 
-def _learned_segmenter(record: Any) -> tuple[Any, str | None]:
+def _learned_segmenter(record: Any, cfg: Any = None) -> tuple[Any, str | None]:
     """The record's learned segmenter, or None and why it is unavailable."""
     if CORRNET_FILE not in record.extra_names():
         return None, f"record {record.path} has no trained segmenter ({CORRNET_FILE}; rebuild with the corrnet stage)"
@@ -97,7 +99,7 @@ def _learned_segmenter(record: Any) -> tuple[Any, str | None]:
         from pgpose.correspondences.learned import LearnedSegmenter
     except ImportError as e:
         return None, f"learned segmenter unavailable ({e})"
-    seg = LearnedSegmenter()
+    seg = LearnedSegmenter(cfg)
     try:
         seg.attach(record)
     except PgposeError as e:

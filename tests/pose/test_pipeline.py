@@ -210,3 +210,26 @@ def test_flip_check_turns_a_pose_its_render_cannot_explain(toy_record, frame) ->
     assert kept is right and "flip_check" not in kept.info
     with pytest.raises(ConfigError, match="flip_check"):
         PosePipeline(toy_record, "full", flip_margin=-0.1)
+
+
+def test_pipeline_settings_come_from_the_variant(toy_record) -> None:
+    from pgpose.variants import ResolvedVariant, resolve
+
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset",
+                        overrides=["pipeline.mask_rounds=0", "pipeline.query.prior_weight=0", "pipeline.margin=0.2"])
+    assert pipe.mask_rounds == 0 and pipe.margin == 0.2 and pipe.settings.query.prior_weight == 0.0
+    assert pipe.variant.configs["pipeline"]["query"]["prior_weight"] == 0.0  # travels with variant.json
+    # an explicit argument wins over the variant's value
+    assert PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=["pipeline.mask_rounds=0"],
+                        mask_rounds=1).mask_rounds == 1
+    with pytest.raises(ConfigError, match="mask_rounds"):
+        PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=["pipeline.mask_rounds=-1"])
+    with pytest.raises(ConfigError, match="prior_weight"):
+        PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=["pipeline.query.prior_weight=2"])
+    with pytest.raises(ConfigError, match="unknown field"):
+        resolve("full", ["pipeline.mask_round=1"])
+    # a variant.json written before the pipeline slot existed runs with the default settings
+    old = resolve("full").to_dict()
+    del old["components"]["pipeline"], old["configs"]["pipeline"]
+    legacy = PosePipeline(toy_record, ResolvedVariant.from_dict(old), query_segmenter="dataset")
+    assert legacy.mask_rounds == 2 and legacy.settings.query.prior_weight == 0.3

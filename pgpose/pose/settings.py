@@ -1,0 +1,69 @@
+"""Settings of the pose pipeline (variant slot ``pipeline``), so ``--set pipeline.KEY=VALUE`` tunes them.
+
+The pipeline itself is not interchangeable; what it does between the components (how it crops,
+how it segments a query without a given mask, how it chooses among refined hypotheses, the mask
+rounds and the flip check) is configured here, and the settings travel with the resolved variant
+(``variant.json`` next to every result), e.g.
+``pgpose eval --data D --set pipeline.mask_rounds=0 --set pipeline.query.prior_weight=0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pgpose.config import cfg_field
+from pgpose.correspondences.learned.segmenter import LearnedSegmenterConfig
+from pgpose.errors import ConfigError
+from pgpose.registry import register
+
+
+@dataclass
+class PipelineConfig:
+    """What :class:`~pgpose.pose.PosePipeline` does between its components."""
+
+    working_size: int = cfg_field(128, "side of the square working crop in pixels")
+    margin: float = cfg_field(0.15, "margin around the object's box on each side of the working crop, as a "
+                                    "fraction of its longer side")
+    hypothesis_agreement: float = cfg_field(1.0, "where the initialiser had correspondences, the refined hypothesis "
+                                                 "with the lowest loss * (1 - this * agreement) wins, agreement being "
+                                                 "the share of the correspondences its refined pose explains (0: the "
+                                                 "rule of hypothesis_tolerance)")
+    hypothesis_tolerance: float = cfg_field(0.3, "without correspondences, hypotheses whose refined loss is within "
+                                                 "this fraction of the lowest are ranked by edge agreement")
+    mask_rounds: int = cfg_field(2, "where the pipeline segmented the query itself: re-segment the crop this many "
+                                    "times with the refined pose's silhouette as the GrabCut prior and refine again "
+                                    "(a refiner taking again=True runs only its fine stage; a given mask is trusted; "
+                                    "0: the first mask stands; refined ADD(S) ablation / held-out objects: 0 rounds "
+                                    "64.2 / 56.7 %, 2 rounds 69.2 / 61.7 %)")
+    flip_check: float = cfg_field(0.3, "relit score (the share of the crop's appearance the render cannot explain "
+                                       "under any directional light) above which a refined pose is compared with its "
+                                       "near-symmetric turns (1 or more: never)")
+    flip_margin: float = cfg_field(0.15, "a turn is refined, and kept, only where its relit score is lower by this")
+    flip_tolerance: float = cfg_field(0.3, "a kept turn's refined loss may exceed the pose's by at most this fraction")
+    query: LearnedSegmenterConfig = cfg_field(LearnedSegmenterConfig(), "the learned query segmenter: thresholds, "
+                                              "localisation scales, GrabCut, prior_weight (query_segmenter learned)")
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` for values that cannot work."""
+        if self.working_size < 16 or self.margin < 0:
+            raise ConfigError(f"pipeline: need working_size >= 16 and margin >= 0, got {self.working_size} and "
+                              f"{self.margin}")
+        if not 0.0 <= self.hypothesis_agreement <= 1.0:
+            raise ConfigError(f"pipeline: hypothesis_agreement must be in [0, 1], got {self.hypothesis_agreement}")
+        if self.mask_rounds < 0:
+            raise ConfigError(f"pipeline: mask_rounds must be >= 0, got {self.mask_rounds}")
+        if min(self.flip_check, self.flip_margin, self.flip_tolerance, self.hypothesis_tolerance) < 0:
+            raise ConfigError(f"pipeline: flip_check, flip_margin, flip_tolerance and hypothesis_tolerance must be "
+                              f">= 0, got {self.flip_check}, {self.flip_margin}, {self.flip_tolerance} and "
+                              f"{self.hypothesis_tolerance}")
+        if not 0.0 <= self.query.prior_weight <= 1.0:
+            raise ConfigError(f"pipeline: query.prior_weight must be in [0, 1], got {self.query.prior_weight}")
+
+
+@register("pipeline", "default", config=PipelineConfig)
+class PipelineSettings:
+    """The pose pipeline's own settings (working crop, query masks, hypothesis choice, mask rounds, flip check)."""
+
+    def __init__(self, cfg: PipelineConfig | None = None) -> None:
+        self.cfg = cfg or PipelineConfig()
+        self.cfg.check()
