@@ -269,7 +269,9 @@ class PosePipeline:
         k = int(np.argmin(losses))
         if len(cands) > 1 and init.correspondences is not None and self.hypothesis_agreement > 0:
             agreement = np.array([s["agreement"] for s in scores])
-            discounted = np.where(np.isfinite(losses), losses * (1.0 - self.hypothesis_agreement * agreement), np.inf)
+            finite = np.isfinite(losses)  # inf * 0 (a failed refinement its correspondences all explain) is nan
+            discounted = np.full(len(losses), np.inf)
+            discounted[finite] = losses[finite] * (1.0 - self.hypothesis_agreement * agreement[finite])
             k = int(np.argmin(discounted))
         elif len(cands) > 1 and mask is not None and np.isfinite(losses[k]):
             near = [i for i in range(len(cands)) if losses[i] <= losses[k] * (1.0 + self.hypothesis_tolerance)]
