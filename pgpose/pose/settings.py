@@ -56,8 +56,7 @@ class PipelineConfig:
             raise ConfigError(f"pipeline: flip_check, flip_margin, flip_tolerance and hypothesis_tolerance must be "
                               f">= 0, got {self.flip_check}, {self.flip_margin}, {self.flip_tolerance} and "
                               f"{self.hypothesis_tolerance}")
-        if not 0.0 <= self.query.prior_weight <= 1.0:
-            raise ConfigError(f"pipeline: query.prior_weight must be in [0, 1], got {self.query.prior_weight}")
+        self.query.check()
 
 
 @register("pipeline", "default", config=PipelineConfig)

@@ -33,6 +33,11 @@ class LearnedSegmenterConfig:
                                          "0 / 0.3 / 0.5: mean mask IoU 0.920 / 0.929 / 0.929 on the ablation "
                                          "objects, 0.896 / 0.926 / 0.929 held-out, 0.908 / 0.932 / 0.913 demo)")
 
+    def check(self) -> None:
+        """Raise :class:`ConfigError` for values that cannot work."""
+        if not 0.0 <= self.prior_weight <= 1.0:
+            raise ConfigError(f"learned query segmenter: prior_weight must be in [0, 1], got {self.prior_weight}")
+
 
 def _check_image(image: np.ndarray, where: str) -> np.ndarray:
     image = np.asarray(image)
@@ -64,8 +69,7 @@ class LearnedSegmenter:
 
     def __init__(self, cfg: LearnedSegmenterConfig | None = None) -> None:
         self.cfg = cfg or LearnedSegmenterConfig()
-        if not 0.0 <= self.cfg.prior_weight <= 1.0:
-            raise ConfigError(f"LearnedSegmenter: prior_weight must be in [0, 1], got {self.cfg.prior_weight}")
+        self.cfg.check()
         self.model: CorrNetModel | None = None
 
     def attach(self, record: Any) -> None:
