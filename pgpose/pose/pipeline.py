@@ -145,7 +145,7 @@ class PosePipeline:
         if crop_mask is None and self.locator.can_segment():
             t = time.perf_counter()
             prior = cut(loc.prob, crop) if loc.prob is not None else None
-            crop_mask, score = self.locator.segment_crop(crop_img, prior)
+            crop_mask, score = self.locator.segment_crop(crop_img, prior, self._detail(image, K, crop))
             timings["segmentation"] += time.perf_counter() - t
             notes.append(f"learned segmenter: crop mask score {score:.2f}")
         if crop_mask is not None and not crop_mask.any():
@@ -171,6 +171,15 @@ class PosePipeline:
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
                     refiner=ref.summary(), bbox=crop.bbox)
+
+    def _detail(self, image: np.ndarray, K: np.ndarray, crop: Crop) -> np.ndarray | None:
+        """The working crop's window at ``detail_scale`` times its resolution, at most the
+        image's own (None where that adds nothing or the segmenter takes no detail)."""
+        scale = int(getattr(getattr(self.locator.segmenter, "cfg", None), "detail_scale", 1))
+        size = min(self.working_size * scale, crop.side)
+        if scale <= 1 or size <= self.working_size:
+            return None
+        return cut(image, make_crop(K, crop.x0, crop.y0, crop.side, size))
 
     def _silhouette_scorer(self) -> SilhouetteScorer:
         if self._scorer is None:

@@ -82,12 +82,15 @@ class QueryLocator:
             return Localisation(None, None, 0.0, "learned segmenter: object not found in the image")
         return Localisation(bbox, None, float(score), f"learned segmenter: localised with score {score:.2f}", prob)
 
-    def segment_crop(self, crop: np.ndarray, prior: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    def segment_crop(self, crop: np.ndarray, prior: np.ndarray | None = None,
+                     detail: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Mask of the object in a working crop (learned segmenter only); ``prior``: the
-        localisation's probabilities cut to the crop (see ``LearnedSegmenterConfig.prior_weight``)."""
+        localisation's probabilities cut to the crop (see ``LearnedSegmenterConfig.prior_weight``
+        and ``prior_band``); ``detail``: the crop's window at a higher resolution, for GrabCut
+        (``LearnedSegmenterConfig.detail_scale``)."""
         if self.segmenter is None:
             raise PgposeError("QueryLocator.segment_crop: no segmenter available")
-        mask, score = self.segmenter.segment(crop, prior)
+        mask, score = self.segmenter.segment(crop, prior, detail)
         return np.asarray(mask, bool), float(score)
 
 

@@ -40,6 +40,7 @@ from pgpose.correspondences.learned.symmetry import axis_rotations, symmetric_ta
 from pgpose.errors import ConfigError, RecordError, ShapeError
 from pgpose.record import RecordMeta, write_record
 from pgpose.representations.gaussians import GaussianModel, rgb_to_sh0
+from pgpose.segmenters.grabcut import grabcut_refine
 
 HALF = np.array([0.05, 0.035, 0.025])
 BOX = np.array([[(-HALF, HALF)[i][0], (-HALF, HALF)[j][1], (-HALF, HALF)[k][2]] for i, j, k in product((0, 1), repeat=3)])
@@ -390,6 +391,65 @@ def test_segment_blends_the_localisation_prior(tmp_path, gaussians, tiny_weights
         seg.segment(image, prior[:10])
     with pytest.raises(ConfigError, match="prior_weight"):
         LearnedSegmenter(LearnedSegmenterConfig(prior_weight=1.5))
+
+
+def _always_object(seg: LearnedSegmenter) -> LearnedSegmenter:
+    with torch.no_grad():  # probability ~0.993 everywhere
+        seg.model.net.head.weight.zero_()
+        seg.model.net.head.bias.copy_(torch.tensor([5.0, 0.1, 0.2, 0.3, 0.0]))
+    return seg
+
+
+def test_segment_prior_band_drops_far_blobs(tmp_path, gaussians, tiny_weights):
+    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
+    image = np.random.default_rng(2).integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    prior = np.zeros((64, 96), np.float32)
+    prior[16:48, 20:50] = 1.0  # the localisation's object; the crop's own pass calls everything object
+    prior[:, 50:] = 0.4  # unsure there: the blend alone keeps it (0.7 * 0.993 + 0.3 * 0.4 > 0.7)
+    banded = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, prior_band=0.05))
+    banded.attach(rec)
+    _always_object(banded)
+    m, _ = banded.segment(image, prior)
+    assert m[16:48, 20:50].all()
+    assert not m[:, 56:].any()  # farther than 0.05 * 96 px from the object: bounded by the prior
+    assert m[20:40, 50:54].all()  # within the band: the blend decides
+    loose = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, prior_band=0.0))
+    loose.model = banded.model
+    assert loose.segment(image, prior)[0][:, 56:].all()
+    with pytest.raises(ConfigError, match="prior_band"):
+        LearnedSegmenter(LearnedSegmenterConfig(prior_band=-1.0))
+    with pytest.raises(ConfigError, match="grabcut_bg"):
+        LearnedSegmenter(LearnedSegmenterConfig(grabcut_bg=0.99))
+
+
+def test_segment_grabcut_on_the_detail_image(tmp_path, gaussians, tiny_weights):
+    """With a sharper copy of the crop, GrabCut cuts on it and its mask is averaged back down."""
+    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
+    seg = LearnedSegmenter(LearnedSegmenterConfig(prior_weight=1.0, prior_band=0.0))  # the prior is the map
+    seg.attach(rec)
+    _always_object(seg)
+    rng = np.random.default_rng(3)
+    big = rng.integers(0, 60, (128, 128, 3)).astype(np.uint8)
+    big[32:96, 32:80] = (200, 60, 60)  # the object's body
+    big[60:64, 80:112] = (200, 60, 60)  # and a thin bar the network is unsure of
+    small = cv2.resize(big, (64, 64), interpolation=cv2.INTER_AREA)
+    prior = np.zeros((64, 64), np.float32)
+    prior[14:50, 14:42] = 1.0
+    prior[29:33, 40:58] = 0.5
+    hi, _ = seg.segment(small, prior, big)
+    c = seg.cfg
+    ref, _ = grabcut_refine(big, cv2.resize(prior, (128, 128), interpolation=cv2.INTER_LINEAR), c.threshold,
+                            c.grabcut_fg, c.grabcut_bg, ring=4, min_agreement=c.grabcut_agreement)
+    assert np.array_equal(hi, cv2.resize(ref.astype(np.float32), (64, 64), interpolation=cv2.INTER_AREA) > 0.5)
+    assert hi[17:47, 17:39].all() and hi[30:32, 44:56].all() and not hi[:8].any()
+    seg.cfg.detail_scale = 1  # off: the detail image is ignored
+    lo, _ = seg.segment(small, prior, big)
+    assert np.array_equal(lo, seg.segment(small, prior)[0])
+    seg.cfg.detail_scale = 2
+    with pytest.raises(ShapeError, match="detail"):
+        seg.segment(small, prior, big[:, :100])
+    with pytest.raises(ShapeError, match="detail"):
+        seg.segment(small, prior, small)
 
 
 def test_registered():

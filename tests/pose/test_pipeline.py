@@ -233,3 +233,24 @@ def test_pipeline_settings_come_from_the_variant(toy_record) -> None:
     del old["components"]["pipeline"], old["configs"]["pipeline"]
     legacy = PosePipeline(toy_record, ResolvedVariant.from_dict(old), query_segmenter="dataset")
     assert legacy.mask_rounds == 2 and legacy.settings.query.prior_weight == 0.3
+
+
+def test_detail_crop_is_the_working_window_sharper(toy_record, frame) -> None:
+    from types import SimpleNamespace
+
+    import cv2
+
+    img, mask, K, _ = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset")
+    assert pipe._detail(img, K, pipe.crop_for(K, mask_bbox(mask))) is None  # no learned segmenter
+    pipe.locator.segmenter = SimpleNamespace(cfg=SimpleNamespace(detail_scale=2))
+    wide = make_crop(K, 100, 50, 300, pipe.working_size)  # 300 image pixels: twice the working size fits
+    detail = pipe._detail(img, K, wide)
+    assert detail.shape == (2 * pipe.working_size, 2 * pipe.working_size, 3)
+    down = cv2.resize(detail, (pipe.working_size,) * 2, interpolation=cv2.INTER_AREA)
+    assert np.abs(down.astype(float) - cut(img, wide).astype(float)).mean() < 3.0  # the same window
+    mid = make_crop(K, 100, 50, 200, pipe.working_size)  # at most the image's own resolution
+    assert pipe._detail(img, K, mid).shape == (200, 200, 3)
+    assert pipe._detail(img, K, make_crop(K, 100, 50, 100, pipe.working_size)) is None  # nothing to add
+    pipe.locator.segmenter.cfg.detail_scale = 1
+    assert pipe._detail(img, K, wide) is None

@@ -26,17 +26,31 @@ class LearnedSegmenterConfig:
     grabcut: bool = cfg_field(True, "sharpen crop masks with GrabCut seeded by the probabilities "
                                     "(demo objects: mean mask IoU 0.67 -> 0.78)")
     grabcut_fg: float = cfg_field(0.95, "GrabCut seed: probabilities at or above this are certain object")
-    grabcut_bg: float = cfg_field(0.3, "GrabCut seed: probabilities at or below this are certain background")
+    grabcut_bg: float = cfg_field(0.1, "GrabCut seed: probabilities at or below this are certain background (0.3 -> "
+                                       "0.1 lets GrabCut recover thin parts the network is unsure of, a mug's handle)")
     grabcut_agreement: float = cfg_field(0.5, "keep GrabCut's mask only if its IoU with the thresholded one reaches this")
     prior_weight: float = cfg_field(0.3, "weight of the localisation's full-frame probabilities, cut to the crop, "
-                                         "averaged with the crop's own before thresholding (0: the crop's alone; "
+                                         "averaged with the crop's own before thresholding (0: no blend; "
                                          "0 / 0.3 / 0.5: mean mask IoU 0.920 / 0.929 / 0.929 on the ablation "
                                          "objects, 0.896 / 0.926 / 0.929 held-out, 0.908 / 0.932 / 0.913 demo)")
+    prior_band: float = cfg_field(0.05, "where a prior is given: farther than this (fraction of the crop side) from "
+                                        "where the prior is over 0.5, a pixel's probability is at most the prior's, "
+                                        "so a background blob that only the crop's own pass calls object is dropped "
+                                        "(0: off)")
+    detail_scale: int = cfg_field(2, "where the caller gives the crop's window at a higher resolution, GrabCut runs "
+                                     "on it (probabilities upsampled, mask averaged back down): colour edges at "
+                                     "this many times the working crop's resolution keep thin parts (1: off)")
 
     def check(self) -> None:
         """Raise :class:`ConfigError` for values that cannot work."""
         if not 0.0 <= self.prior_weight <= 1.0:
             raise ConfigError(f"learned query segmenter: prior_weight must be in [0, 1], got {self.prior_weight}")
+        if not 0.0 <= self.grabcut_bg < self.grabcut_fg <= 1.0:
+            raise ConfigError(f"learned query segmenter: need 0 <= grabcut_bg < grabcut_fg <= 1, got "
+                              f"{self.grabcut_bg} and {self.grabcut_fg}")
+        if self.prior_band < 0.0 or int(self.detail_scale) < 1:
+            raise ConfigError(f"learned query segmenter: prior_band must be >= 0 and detail_scale >= 1, got "
+                              f"{self.prior_band} and {self.detail_scale}")
 
 
 def _check_image(image: np.ndarray, where: str) -> np.ndarray:
@@ -85,32 +99,66 @@ class LearnedSegmenter:
             raise PgposeError("LearnedSegmenter: call attach(record) first")
         return self.model
 
-    def segment(self, image: np.ndarray, prior: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    def segment(self, image: np.ndarray, prior: np.ndarray | None = None,
+                detail: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Object mask of a crop around the object.
 
         Args:
             image: (H, W, 3) uint8 RGB crop.
             prior: (H, W) object probabilities of the crop from elsewhere (the localisation's
-                full-frame pass), blended in with ``cfg.prior_weight``.
+                full-frame pass), blended in with ``cfg.prior_weight`` and bounding the
+                probabilities far from its object (``cfg.prior_band``).
+            detail: (s H, s W, 3) uint8 RGB, the same window at ``s > 1`` times the resolution;
+                GrabCut then runs on it (``cfg.detail_scale``; ignored when that is 1).
 
         Returns:
             ``(mask (H, W) bool, score)``; the score is the mean object probability inside the
             mask (0 when the mask is empty).
+
+        Raises:
+            ShapeError: a prior or detail image whose shape does not fit the crop.
         """
         image = _check_image(image, "LearnedSegmenter.segment")
         pred = self._model().predict(image)
         H, W = image.shape[:2]
         prob = cv2.resize(pred.prob.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-        if prior is not None and self.cfg.prior_weight > 0:
-            prior = np.asarray(prior, np.float32)
-            if prior.shape != (H, W):
-                raise ShapeError(f"LearnedSegmenter.segment: prior of shape {prior.shape}, expected {(H, W)}")
-            prob = (1.0 - self.cfg.prior_weight) * prob + self.cfg.prior_weight * prior
+        if prior is not None:
+            prob = self._with_prior(prob, np.asarray(prior, np.float32))
         mask = prob > self.cfg.threshold
         if self.cfg.grabcut and mask.any():
-            mask, _ = grabcut_refine(image, prob, self.cfg.threshold, self.cfg.grabcut_fg, self.cfg.grabcut_bg,
-                                     min_agreement=self.cfg.grabcut_agreement)
+            mask = self._grabcut(image, prob, detail if self.cfg.detail_scale > 1 else None)
         return mask, float(prob[mask].mean()) if mask.any() else 0.0
+
+    def _with_prior(self, prob: np.ndarray, prior: np.ndarray) -> np.ndarray:
+        """The crop's probabilities blended with a prior's and bounded by it far from its object."""
+        H, W = prob.shape
+        if prior.shape != (H, W):
+            raise ShapeError(f"LearnedSegmenter.segment: prior of shape {prior.shape}, expected {(H, W)}")
+        if self.cfg.prior_weight > 0:
+            prob = (1.0 - self.cfg.prior_weight) * prob + self.cfg.prior_weight * prior
+        support = prior > 0.5
+        if self.cfg.prior_band > 0 and support.any():
+            far = cv2.distanceTransform((~support).astype(np.uint8), cv2.DIST_L2, 3) > self.cfg.prior_band * max(H, W)
+            prob = np.where(far, np.minimum(prob, prior), prob)
+        return prob
+
+    def _grabcut(self, image: np.ndarray, prob: np.ndarray, detail: np.ndarray | None) -> np.ndarray:
+        """GrabCut of the probabilities on the crop, or on ``detail`` and averaged back down."""
+        cfg = self.cfg
+        if detail is None:
+            return grabcut_refine(image, prob, cfg.threshold, cfg.grabcut_fg, cfg.grabcut_bg,
+                                  min_agreement=cfg.grabcut_agreement)[0]
+        detail = _check_image(detail, "LearnedSegmenter.segment: detail")
+        H, W = prob.shape
+        h2, w2 = detail.shape[:2]
+        s = h2 / H
+        if h2 <= H or abs(w2 * H - h2 * W) > max(H, W):
+            raise ShapeError(f"LearnedSegmenter.segment: detail of shape {detail.shape[:2]} is not the crop's "
+                             f"{(H, W)} at a higher resolution")
+        prob2 = cv2.resize(prob, (w2, h2), interpolation=cv2.INTER_LINEAR)
+        mask2, _ = grabcut_refine(detail, prob2, cfg.threshold, cfg.grabcut_fg, cfg.grabcut_bg,
+                                  ring=int(round(2 * s)), min_agreement=cfg.grabcut_agreement)
+        return cv2.resize(mask2.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA) > 0.5
 
     def localize(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
         """Bounding box of the object in a full camera frame (see :meth:`localize_map`)."""
