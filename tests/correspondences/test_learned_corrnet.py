@@ -422,6 +422,24 @@ def test_segment_prior_band_drops_far_blobs(tmp_path, gaussians, tiny_weights):
         LearnedSegmenter(LearnedSegmenterConfig(grabcut_bg=0.99))
 
 
+def test_segment_falls_back_to_the_prior_where_the_crop_collapses(tmp_path, gaussians, tiny_weights):
+    rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})
+    seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False))
+    seg.attach(rec)
+    with torch.no_grad():  # a network that sees no object (probability ~0.007)
+        seg.model.net.head.weight.zero_()
+        seg.model.net.head.bias.copy_(torch.tensor([-5.0, 0.1, 0.2, 0.3, 0.0]))
+    image = np.random.default_rng(4).integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    prior = np.zeros((64, 96), np.float32)
+    prior[10:50, 20:60] = 0.95  # the localisation saw the object; the blend alone (0.29) loses it
+    m, score = seg.segment(image, prior)
+    assert m[10:50, 20:60].all() and m.sum() == 40 * 40 and score > 0.9
+    seg.cfg.prior_collapse = 0.0
+    assert not seg.segment(image, prior)[0].any()
+    with pytest.raises(ConfigError, match="prior_collapse"):
+        LearnedSegmenter(LearnedSegmenterConfig(prior_collapse=2.0))
+
+
 def test_segment_grabcut_on_the_detail_image(tmp_path, gaussians, tiny_weights):
     """With a sharper copy of the crop, GrabCut cuts on it and its mask is averaged back down."""
     rec = _record(tmp_path, gaussians, {"corrnet.pt": tiny_weights[0], "corrnet.json": tiny_weights[1]})

@@ -37,6 +37,11 @@ class LearnedSegmenterConfig:
                                         "where the prior is over 0.5, a pixel's probability is at most the prior's, "
                                         "so a background blob that only the crop's own pass calls object is dropped "
                                         "(0: off)")
+    prior_collapse: float = cfg_field(0.3, "where a prior is given and the crop's mask keeps less than this share of "
+                                           "the prior's object pixels (the crop's own pass collapsed, as on a crop "
+                                           "the object fills), the mask is cut from the prior alone (0: never; an "
+                                           "occluded bottle's 155 px sliver, posed 9.6 m away, becomes its body; 0.5 "
+                                           "also replaced good wedge masks)")
     detail_scale: int = cfg_field(2, "where the caller gives the crop's window at a higher resolution, GrabCut runs "
                                      "on it (probabilities upsampled, mask averaged back down): colour edges at "
                                      "this many times the working crop's resolution keep thin parts (1: off)")
@@ -48,6 +53,8 @@ class LearnedSegmenterConfig:
         if not 0.0 <= self.grabcut_bg < self.grabcut_fg <= 1.0:
             raise ConfigError(f"learned query segmenter: need 0 <= grabcut_bg < grabcut_fg <= 1, got "
                               f"{self.grabcut_bg} and {self.grabcut_fg}")
+        if not 0.0 <= self.prior_collapse <= 1.0:
+            raise ConfigError(f"learned query segmenter: prior_collapse must be in [0, 1], got {self.prior_collapse}")
         if self.prior_band < 0.0 or int(self.detail_scale) < 1:
             raise ConfigError(f"learned query segmenter: prior_band must be >= 0 and detail_scale >= 1, got "
                               f"{self.prior_band} and {self.detail_scale}")
@@ -106,8 +113,9 @@ class LearnedSegmenter:
         Args:
             image: (H, W, 3) uint8 RGB crop.
             prior: (H, W) object probabilities of the crop from elsewhere (the localisation's
-                full-frame pass), blended in with ``cfg.prior_weight`` and bounding the
-                probabilities far from its object (``cfg.prior_band``).
+                full-frame pass), blended in with ``cfg.prior_weight``, bounding the
+                probabilities far from its object (``cfg.prior_band``) and standing in for
+                them where the crop's mask collapses (``cfg.prior_collapse``).
             detail: (s H, s W, 3) uint8 RGB, the same window at ``s > 1`` times the resolution;
                 GrabCut then runs on it (``cfg.detail_scale``; ignored when that is 1).
 
@@ -124,10 +132,20 @@ class LearnedSegmenter:
         prob = cv2.resize(pred.prob.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         if prior is not None:
             prob = self._with_prior(prob, np.asarray(prior, np.float32))
+        mask = self._cut(image, prob, detail)
+        if prior is not None and self.cfg.prior_collapse > 0:
+            seen = int((np.asarray(prior) > self.cfg.threshold).sum())
+            if seen and mask.sum() < self.cfg.prior_collapse * seen:
+                prob = np.asarray(prior, np.float32)
+                mask = self._cut(image, prob, detail)
+        return mask, float(prob[mask].mean()) if mask.any() else 0.0
+
+    def _cut(self, image: np.ndarray, prob: np.ndarray, detail: np.ndarray | None) -> np.ndarray:
+        """The thresholded probabilities, sharpened by GrabCut (``cfg.grabcut``)."""
         mask = prob > self.cfg.threshold
         if self.cfg.grabcut and mask.any():
             mask = self._grabcut(image, prob, detail if self.cfg.detail_scale > 1 else None)
-        return mask, float(prob[mask].mean()) if mask.any() else 0.0
+        return mask
 
     def _with_prior(self, prob: np.ndarray, prior: np.ndarray) -> np.ndarray:
         """The crop's probabilities blended with a prior's and bounded by it far from its object."""
