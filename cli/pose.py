@@ -197,7 +197,16 @@ def _print_row(row: dict[str, Any]) -> None:
     won = f" from={ref['from']}" if ref.get("from") and len(ref.get("hypotheses") or ()) > 1 else ""
     typer.echo(f"{row['image']}: {row['status']} t=[{t[0]:.3f} {t[1]:.3f} {t[2]:.3f}] m  init={init.get('name')} "
                f"inliers={init.get('inliers')}{fb}  refine={ref.get('name')}{won} loss={ref.get('final_loss')} "
-               f"iters={ref.get('iterations')}  {row['timings'].get('total', 0):.2f}s")
+               f"iters={ref.get('iterations')}{_quality_text(row.get('quality') or {})}  "
+               f"{row['timings'].get('total', 0):.2f}s")
+
+
+def _quality_text(quality: dict[str, float]) -> str:
+    """`` relit=0.21 iou=0.96`` for a row's quality (empty without one)."""
+    parts = [f"relit={quality['relit']:.2f}"] if "relit" in quality else []
+    if "silhouette_iou" in quality:
+        parts.append(f"iou={quality['silhouette_iou']:.2f}")
+    return (" " + " ".join(parts)) if parts else ""
 
 
 class _progress:

@@ -54,7 +54,8 @@ def estimate_frame(pipe: Any, frame: Frame, query_masks: str) -> dict[str, Any]:
     try:
         res = pipe.estimate(frame.image(), frame.K, mask=mask)
         status, T_init, T_est = res.status, res.T_init, res.T_cam_obj
-        info = {"initializer": res.initializer, "refiner": res.refiner, "timings": res.timings}
+        info = {"initializer": res.initializer, "refiner": res.refiner, "timings": res.timings,
+                "quality": res.quality}
     except PgposeError as e:
         status, T_init, T_est, info = f"error: {e}", None, None, {"timings": {}}
     return {"status": status, "T_init": None if T_init is None else np.asarray(T_init).tolist(),

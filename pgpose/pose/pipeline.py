@@ -170,7 +170,19 @@ class PosePipeline:
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
-                    refiner=ref.summary(), bbox=crop.bbox)
+                    refiner=ref.summary(), bbox=crop.bbox, quality=self._quality(crop_img, crop.K, crop_mask, ref))
+
+    def _quality(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, ref: Any) -> dict[str, float]:
+        """:attr:`PoseResult.quality` of a refined pose against the crop and its mask."""
+        quality: dict[str, float] = {}
+        if mask is not None and mask.any():
+            scorer = self._silhouette_scorer()
+            sil = scorer.silhouette(ref.T_cam_obj, K, mask.shape)
+            quality["silhouette_iou"] = mask_iou(sil, mask) if sil is not None else 0.0
+            check = ref.info.get("flip_check") or {}  # the flip check scored the pose (or the turn it kept)
+            relit = check["tried"]["relit"] if check.get("tried", {}).get("kept") else check.get("relit")
+            quality["relit"] = float(relit) if relit is not None else float(scorer.relit(ref.T_cam_obj, K, image, mask))
+        return quality
 
     def _detail(self, image: np.ndarray, K: np.ndarray, crop: Crop) -> np.ndarray | None:
         """The working crop's window at ``detail_scale`` times its resolution, at most the

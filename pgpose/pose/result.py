@@ -22,6 +22,10 @@ class PoseResult:
         timings: seconds per stage: ``segmentation``, ``crop``, ``init``, ``refine``, ``total``.
         bbox: ``(x0, y0, x1, y1)`` of the square working crop in the given image, or None.
         notes: extra messages (which segmenter was used, fallbacks).
+        quality: how well the pose explains the query: ``silhouette_iou``, the IoU of the
+            silhouette rendered at the pose with the object mask it was refined against (absent
+            without a mask or a pose); ``relit``, where the flip check scored it, the share of
+            the crop's appearance the render cannot explain under any directional light.
     """
 
     T_cam_obj: np.ndarray | None
@@ -32,6 +36,7 @@ class PoseResult:
     timings: dict[str, float] = field(default_factory=dict)
     bbox: tuple[float, float, float, float] | None = None
     notes: list[str] = field(default_factory=list)
+    quality: dict[str, float] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -52,4 +57,5 @@ class PoseResult:
             "timings": {k: round(float(v), 4) for k, v in self.timings.items()},
             "bbox": None if self.bbox is None else [round(float(v), 2) for v in self.bbox],
             "notes": list(self.notes),
+            "quality": {k: round(float(v), 4) for k, v in self.quality.items()},
         }

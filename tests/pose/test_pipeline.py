@@ -52,6 +52,9 @@ def test_full_variant_reports_fallback_and_refiner(toy_record, frame) -> None:
     res = pipe.estimate(img, K, mask)
     d = res.to_dict()
     assert d["status"] == "ok" and np.asarray(d["T_cam_obj"]).shape == (4, 4)
+    # how well the pose explains the crop: silhouette IoU with the mask, relit score
+    assert set(d["quality"]) == {"silhouette_iou", "relit"}
+    assert 0.5 < d["quality"]["silhouette_iou"] <= 1.0 and 0.0 <= d["quality"]["relit"] < 0.5
     assert d["initializer"]["name"] == "retrieval" and "learned" in d["initializer"]["fallback"]
     assert d["refiner"]["name"] == "gs" and d["refiner"]["iterations"] <= 3
     assert any("fell back" in n for n in d["notes"])
