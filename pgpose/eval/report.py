@@ -46,6 +46,8 @@ def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
     fields += [f"{t}_{k}" for t in ("init", "refined") for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d")]
     stages = sorted({k for r in rows for k in (r.get("timings") or {})})
     fields += [f"time_{s}" for s in stages]
+    scores = sorted({k for r in rows for k in (r.get("quality") or {})})
+    fields += [f"quality_{q}" for q in scores]
     w = csv.DictWriter(buf, fieldnames=fields)
     w.writeheader()
     for r in rows:
@@ -55,8 +57,38 @@ def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
                 line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
         for s in stages:
             line[f"time_{s}"] = (r.get("timings") or {}).get(s, "")
+        for q in scores:
+            line[f"quality_{q}"] = (r.get("quality") or {}).get(q, "")
         w.writerow(line)
     return buf.getvalue()
+
+
+#: Relit-score cut-offs of the confidence table.
+CONFIDENCE_CUTS = (0.2, 0.3, 0.5)
+
+
+def confidence_markdown(rows: Sequence[dict[str, Any]], cuts: Sequence[float] = CONFIDENCE_CUTS) -> str:
+    """How far the refined poses' relit score (``quality.relit``) tells right poses from wrong.
+
+    For each cut-off: the share of frames whose pose scores at or below it, the ADD(S)@0.1d
+    rate among those, and the share of all right poses they hold. Empty when no row has a score.
+    """
+    scored = [((r.get("quality") or {}).get("relit"), bool(r.get("refined") and r["refined"].get("adds_0.1d")))
+              for r in rows]
+    scored = [(q, ok) for q, ok in scored if q is not None]
+    if not scored:
+        return ""
+    right = sum(ok for _, ok in scored)
+    lines = ["| relit <= | poses kept | ADD(S)@0.1d of those | right poses kept |", "|---|---|---|---|"]
+    for c in (*cuts, float("inf")):
+        kept = [ok for q, ok in scored if q <= c]
+        rate = f"{100.0 * sum(kept) / len(kept):.1f}" if kept else "-"
+        share = f"{100.0 * sum(kept) / right:.1f}" if right else "-"
+        label = "any" if c == float("inf") else f"{c:g}"
+        lines.append(f"| {label} | {100.0 * len(kept) / len(rows):.1f} | {rate} | {share} |")
+    return ("### Confidence of the refined poses (%)\n\nThe relit score: the share of the crop's appearance the "
+            "render at the pose cannot explain under any directional light (`quality.relit`).\n\n"
+            + "\n".join(lines) + "\n")
 
 
 def bop_csv(rows: Sequence[dict[str, Any]], object_ids: dict[str, int], seed: int | None = None) -> str:
@@ -64,6 +96,8 @@ def bop_csv(rows: Sequence[dict[str, Any]], object_ids: dict[str, int], seed: in
 
     ``R`` is row-major (9 numbers separated by spaces), ``t`` in millimetres, ``time`` the
     seconds spent on the image. Scenes are numbered by test sequence, images by frame index.
+    ``score`` is ``1 - quality.relit`` where the pose has a relit score (see
+    :func:`confidence_markdown`), else 1 for an estimate with status ``ok``.
     """
     buf = io.StringIO()
     buf.write("scene_id,im_id,obj_id,score,R,t,time\n")
@@ -75,6 +109,9 @@ def bop_csv(rows: Sequence[dict[str, Any]], object_ids: dict[str, int], seed: in
         t = " ".join(f"{v:.4f}" for v in T[:3, 3] * 1000.0)
         scene = int(r["sequence"].rsplit("-", 1)[1])
         score = 1.0 if r["status"] == "ok" else 0.0
+        relit = (r.get("quality") or {}).get("relit")
+        if relit is not None:
+            score = round(min(max(1.0 - float(relit), 0.0), 1.0), 4)
         tim = r.get("timings") or {}
         time_s = tim.get("total", sum(tim.values()))
         buf.write(f"{scene},{r['frame']},{object_ids[r['object']]},{score},{R},{t},{time_s:.4f}\n")
@@ -134,7 +171,9 @@ def write_eval(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any], b
     paths = [
         atomic_write_text(out / "results.json", json.dumps(payload, indent=1)),
         atomic_write_text(out / "results.csv", rows_csv(rows)),
-        atomic_write_text(out / "results.md", f"# {settings.get('variant')}\n\n" + table1_markdown(summary, settings.get("variant", ""), n_seeds)),
+        atomic_write_text(out / "results.md", f"# {settings.get('variant')}\n\n"
+                          + table1_markdown(summary, settings.get("variant", ""), n_seeds)
+                          + ("\n" + conf if (conf := confidence_markdown(rows)) else "")),
         atomic_write_text(out / "bop.csv", bop_csv(rows, object_ids, seed=settings.get("seeds", [0])[0])),
         atomic_write_text(out / "variant.json", json.dumps(variant, indent=2, sort_keys=True)),
     ]

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from pgpose.eval.report import bop_csv, rows_csv, table1_markdown, write_eval
+from pgpose.eval.report import bop_csv, confidence_markdown, rows_csv, table1_markdown, write_eval
 from pgpose.eval.runner import RATE_KEYS, Journal, frame_subset, summarize
 
 
@@ -55,6 +55,22 @@ def test_bop_csv_format() -> None:
     np.testing.assert_allclose(np.array(R.split(), float).reshape(3, 3), np.eye(3))
     np.testing.assert_allclose(np.array(t.split(), float), [10.0, -20.0, 500.0])  # millimetres
     assert float(tm) == pytest.approx(1.2)
+
+
+def test_confidence_table_and_bop_score() -> None:
+    rows = [dict(r) for r in ROWS]
+    for r, q in zip(rows, [0.1, 0.25, 0.6, None, 0.15, 0.4, 0.2, 0.9], strict=True):
+        if q is not None:
+            r["quality"] = {"relit": q, "silhouette_iou": 0.9}
+    md = confidence_markdown(rows, cuts=(0.3,))
+    # at 0.3: frames 0.1, 0.25, 0.15, 0.2 kept (4 of 8), all right; 4 right poses in all
+    assert "| 0.3 | 50.0 | 100.0 | 100.0 |" in md
+    assert "| any | 87.5 | 57.1 | 100.0 |" in md  # 7 scored poses, 4 of them right
+    assert confidence_markdown(ROWS) == ""  # no scores, no table
+    lines = list(csv.reader(io.StringIO(bop_csv(rows, {"box": 1, "mug": 2}, seed=0))))
+    assert [float(x[3]) for x in lines[1:]] == pytest.approx([0.9, 0.75, 0.4])
+    header = next(csv.reader(io.StringIO(rows_csv(rows))))
+    assert header[-2:] == ["quality_relit", "quality_silhouette_iou"]
 
 
 def test_rows_csv_and_written_results(tmp_path) -> None:
