@@ -164,23 +164,25 @@ class PosePipeline:
         ref = self._refine_best(crop_img, crop.K, crop_mask, init)
         if self.mask_rounds and mask is None and crop_mask is not None and ref.name != "none":
             ref, crop_mask = self._mask_rounds(crop_img, crop.K, crop_mask, init, ref)
+        relit = None
         if crop_mask is not None and ref.name != "none":
-            ref = self._check_flips(crop_img, crop.K, crop_mask, ref)
+            ref, relit = self._check_flips(crop_img, crop.K, crop_mask, ref)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
-                    refiner=ref.summary(), bbox=crop.bbox, quality=self._quality(crop_img, crop.K, crop_mask, ref))
+                    refiner=ref.summary(), bbox=crop.bbox,
+                    quality=self._quality(crop_img, crop.K, crop_mask, ref, relit))
 
-    def _quality(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, ref: Any) -> dict[str, float]:
-        """:attr:`PoseResult.quality` of a refined pose against the crop and its mask."""
+    def _quality(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, ref: Any,
+                 relit: float | None = None) -> dict[str, float]:
+        """:attr:`PoseResult.quality` of a refined pose against the crop and its mask (``relit``:
+        the pose's relit score where the flip check already computed it)."""
         quality: dict[str, float] = {}
         if mask is not None and mask.any():
             scorer = self._silhouette_scorer()
             sil = scorer.silhouette(ref.T_cam_obj, K, mask.shape)
             quality["silhouette_iou"] = mask_iou(sil, mask) if sil is not None else 0.0
-            check = ref.info.get("flip_check") or {}  # the flip check scored the pose (or the turn it kept)
-            relit = check["tried"]["relit"] if check.get("tried", {}).get("kept") else check.get("relit")
             quality["relit"] = float(relit) if relit is not None else float(scorer.relit(ref.T_cam_obj, K, image, mask))
         return quality
 
@@ -199,21 +201,22 @@ class PosePipeline:
             self._scorer.attach(self.record.gaussians)
         return self._scorer
 
-    def _check_flips(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, ref: Any) -> Any:
+    def _check_flips(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, ref: Any) -> tuple[Any, float | None]:
         """A near-symmetric turn of a refined pose that its render cannot explain, where a turn
         explains the crop clearly better (see ``flip_check``); ``info["flip_check"]`` says what
-        was scored and tried."""
+        was scored and tried. Returns the pose kept and its relit score (None where none was
+        computed)."""
         flips = getattr(self.initializer, "flips", None) or []
         if not flips or self.flip_check >= 1.0 or not np.isfinite(ref.loss):
-            return ref
+            return ref, None
         scorer = self._silhouette_scorer()
         score = scorer.relit(ref.T_cam_obj, K, image, mask)
         if score <= self.flip_check:
-            return ref
+            return ref, score
         turned = [scorer.relit(ref.T_cam_obj @ S, K, image, mask) for S in flips]
         i = int(np.argmin(turned))
         info: dict[str, Any] = {"relit": round(score, 4), "turns": [round(t, 4) for t in turned]}
-        best = ref
+        best, best_score = ref, score
         if turned[i] < score - self.flip_margin:
             r = self.refiner.refine(image, K, mask, ref.T_cam_obj @ flips[i])
             s = scorer.relit(r.T_cam_obj, K, image, mask)
@@ -224,9 +227,9 @@ class PosePipeline:
                 r.initial_loss = ref.initial_loss
                 r.iterations += ref.iterations
                 r.seconds += ref.seconds
-                best = r
+                best, best_score = r, s
         best.info = {**best.info, "flip_check": info}
-        return best
+        return best, best_score
 
     def _mask_rounds(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any,
                      ref: Any) -> tuple[Any, np.ndarray]:

@@ -203,13 +203,13 @@ def test_flip_check_turns_a_pose_its_render_cannot_explain(toy_record, frame) ->
     pipe.initializer.flips = [_half_turn(toy_record, 0), S]
     wrong = pipe.refiner.refine(ci, crop.K, cm, T @ S)
     wrong.info = {"from": "pnp"}
-    out = pipe._check_flips(ci, crop.K, cm, wrong)
+    out, _ = pipe._check_flips(ci, crop.K, cm, wrong)
     info = out.summary()["flip_check"]
     assert info["relit"] > pipe.flip_check and info["tried"]["flip"] == 1 and info["tried"]["kept"]
     assert out.info["from"] == "pnp+flip1" and _rot_err(out.T_cam_obj[:3, :3], T[:3, :3]) < 5.0
     # a pose the render explains is left alone, without scoring the turns
     right = pipe.refiner.refine(ci, crop.K, cm, T)
-    kept = pipe._check_flips(ci, crop.K, cm, right)
+    kept, _ = pipe._check_flips(ci, crop.K, cm, right)
     assert kept is right and "flip_check" not in kept.info
     with pytest.raises(ConfigError, match="flip_check"):
         PosePipeline(toy_record, "full", flip_margin=-0.1)

@@ -131,12 +131,13 @@ class LearnedSegmenter:
         H, W = image.shape[:2]
         prob = cv2.resize(pred.prob.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         if prior is not None:
-            prob = self._with_prior(prob, np.asarray(prior, np.float32))
+            prior = np.asarray(prior, np.float32)
+            prob = self._with_prior(prob, prior)
         mask = self._cut(image, prob, detail)
         if prior is not None and self.cfg.prior_collapse > 0:
-            seen = int((np.asarray(prior) > self.cfg.threshold).sum())
+            seen = int((prior > self.cfg.threshold).sum())
             if seen and mask.sum() < self.cfg.prior_collapse * seen:
-                prob = np.asarray(prior, np.float32)
+                prob = prior
                 mask = self._cut(image, prob, detail)
         return mask, float(prob[mask].mean()) if mask.any() else 0.0
 
