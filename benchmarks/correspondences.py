@@ -4,7 +4,8 @@ For synthetic objects (test sequences lit differently from the reference, photo 
 occluders) it builds records (``--profile``, ``--store``), then for every test frame solves
 PnP-RANSAC + LM from each correspondence source and reports ADD(S)@0.1d (ADD-S for symmetric
 objects; ``learned+fit`` is the learned PnP pose with the ``pnp`` initialiser's translation fit
-to the dataset mask's silhouette), median inliers, training and inference time, the learned
+to the dataset mask's silhouette, ``learned+contour`` that pose then fitted to the
+correspondences and the mask's outline together, as the initialiser does), median inliers, training and inference time, the learned
 mask IoU against the dataset masks, and localisation success (bbox IoU >= 0.5 against the
 projected-box bbox) on the full camera frames.
 
@@ -222,10 +223,11 @@ def main() -> None:
         pts = np.asarray(trimesh.load(mp, process=False).vertices if mp is not None else record.points.points, np.float64)
         fit = None
         if "learned" in sources:  # the pnp initialiser's translation fit on top of the learned PnP pose
+            from pgpose.initializers.contour import fit_contour
             from pgpose.initializers.verify import SilhouetteScorer
             fit = SilhouetteScorer(128)
             fit.attach(record.gaussians)
-        res = {n: {"ok": [], "inl": [], "sec": []} for n in [*sources, *(["learned+fit"] if fit else [])]}
+        res = {n: {"ok": [], "inl": [], "sec": []} for n in [*sources, *(["learned+fit", "learned+contour"] if fit else [])]}
         ious, loc = [], []
         frames = [f for s in obj.tests for f in s.frames]
         frames = [frames[i] for i in np.unique(np.linspace(0, len(frames) - 1, args.frames).round().astype(int))]
@@ -246,6 +248,13 @@ def main() -> None:
                     res["learned+fit"]["ok"].append(T is not None and bool(
                         pose_errors(T, f.T_cam_obj, pts, f.K, obj.diameter, obj.symmetric)["adds_0.1d"]))
                     res["learned+fit"]["inl"].append(inl)
+                    if T is not None:  # then the initialiser's joint fit to the points and the mask's outline
+                        T = fit_contour(T, f.K, msk, fit, p2, p3, contour_weight=3.0, rounds=5,
+                                        center=record.center, alpha_threshold=0.7)
+                    res["learned+contour"]["sec"].append(time.perf_counter() - t0)
+                    res["learned+contour"]["ok"].append(T is not None and bool(
+                        pose_errors(T, f.T_cam_obj, pts, f.K, obj.diameter, obj.symmetric)["adds_0.1d"]))
+                    res["learned+contour"]["inl"].append(inl)
             pm, _ = seg.segment(img)
             ious.append(float((pm & msk).sum() / max((pm | msk).sum(), 1)))
             full = f.full_image()
@@ -264,7 +273,7 @@ def main() -> None:
         rows.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "stats"}), flush=True)
 
-    names = [*sources, *(["learned+fit"] if "learned" in sources else [])]
+    names = [*sources, *(["learned+fit", "learned+contour"] if "learned" in sources else [])]
     head = f"{'object':10s}" + "".join(f" | {n + ' ADD(S)':>13s} {'inl':>5s} {'s/crop':>6s}" for n in names)
     head += f" | {'train s':>7s} {'mIoU':>5s} {'loc':>5s}"
     print("\n" + head + "\n" + "-" * len(head))

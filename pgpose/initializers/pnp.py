@@ -15,6 +15,13 @@ best silhouette IoU (off by default: initial ADD(S) 51.7 -> 55.0 % on default-pr
 records and 36.7 -> 38.3 % on held-out quick ones, but the demo's box 68.8 -> 50.0 %, and the
 refined poses no better).
 
+With ``contour_rounds`` (and a query mask), after the selection below, the PnP pose is fitted
+to its correspondences and the mask's outline together
+(:func:`~pgpose.initializers.contour.fit_contour`): the correspondences' 3D points may scale
+about the object's centre, so their shrinkage no longer sets the distance, the outline does,
+and the rotation follows both (initial ADD(S) on default-profile ablation records 54.2 ->
+65.0 %, on held-out quick ones 44.2 -> 59.2 %).
+
 With ``select`` (and a query mask), the retrieval pose is computed as well and the two are
 compared by rendering: the one whose silhouette overlaps the query mask better is preferred
 (``info["selected"]`` records both scores). Learned correspondences of objects that look alike
@@ -43,6 +50,7 @@ from pgpose.config import cfg_field
 from pgpose.errors import ConfigError, PgposeError
 from pgpose.initializers.agreement import rank_by_agreement
 from pgpose.initializers.base import InitResult, check_query
+from pgpose.initializers.contour import fit_contour
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
 from pgpose.initializers.solve import refine_rotation, solve_pnp
 from pgpose.initializers.symmetry import near_symmetries
@@ -78,6 +86,18 @@ class PnPConfig:
                                             "fitted centre on all correspondences (Huber IRLS) and fitting the "
                                             "translation again (0: none): PnP trades rotation against a wrong depth")
     rotation_huber_px: float = cfg_field(3.0, "Huber threshold (px) of that rotation re-solve")
+    contour_rounds: int = cfg_field(5, "after the selection, renders of a joint fit of the PnP pose to the "
+                                       "correspondences (their 3D points free to scale about the centre) and the query "
+                                       "mask's outline (pgpose.initializers.contour; 0: none), kept where the silhouette "
+                                       "IoU improves (initial ADD(S) on the ablation / held-out / demo objects: 0: 54.2 / "
+                                       "44.2 / 81.2 %, 3: 64.2 / 56.7 / 84.4 %, 5: 65.0 / 59.2 / 84.4 %)")
+    contour_weight: float = cfg_field(3.0, "weight of the outline term against the correspondences in that fit (initial / "
+                                           "refined ADD(S) on the ablation objects, 3 rounds at alpha 0.5: 1: 60.0 / 84.2 %, "
+                                           "3: 62.5 / 86.7 %, 10: 65.0 / 83.3 %; at alpha 0.7: 3: 64.2 / 84.2 %, 5: "
+                                           "66.7 / 83.3 %)")
+    contour_alpha: float = cfg_field(0.7, "rendered alpha taken as the object's outline in that fit (at 128 px the "
+                                          "alpha > 0.5 silhouette at the true pose is 1.0-1.6 % too wide, at 0.7 within "
+                                          "-0.2..+0.6 %)")
     select_margin: float = cfg_field(0.0, "retrieval is preferred to the PnP pose only when its silhouette IoU is higher by this")
     hypotheses: int = cfg_field(2, "initial poses handed on (best first; the pipeline refines each and keeps the "
                                    "best): the PnP and retrieval poses and the preferred one's near-symmetric turns, "
@@ -106,6 +126,9 @@ class PnPConfig:
         if self.fit_rotation_rounds < 0 or self.rotation_huber_px <= 0:
             raise ConfigError(f"initializer 'pnp': need fit_rotation_rounds >= 0 and rotation_huber_px > 0, got "
                               f"{self.fit_rotation_rounds} and {self.rotation_huber_px}")
+        if self.contour_rounds < 0 or self.contour_weight < 0 or not 0.0 < self.contour_alpha < 1.0:
+            raise ConfigError(f"initializer 'pnp': need contour_rounds >= 0, contour_weight >= 0 and 0 < contour_alpha "
+                              f"< 1, got {self.contour_rounds}, {self.contour_weight} and {self.contour_alpha}")
         if self.rank_threshold_px <= 0:
             raise ConfigError(f"initializer 'pnp': rank_threshold_px must be > 0, got {self.rank_threshold_px}")
 
@@ -182,6 +205,7 @@ class PnPInitializer:
                                  score=n_in / max(len(corr), 1), info=info, matches=matches)
                 res, iou = self._fit(res, K, mask, corr)
                 pool = self._select(res, image, K, mask, iou)
+                self._contour(res, K, mask, corr, iou)
                 res = self._ranked(pool, corr, K)
                 res.seconds = time.perf_counter() - t0
                 return res
@@ -215,6 +239,26 @@ class PnPInitializer:
                                                     "rotation_rounds": rounds}}
         res.T_cam_obj = T
         return res, after
+
+    def _contour(self, res: InitResult, K: np.ndarray, mask: np.ndarray | None, corr: Any,
+                 iou: float | None) -> None:
+        """Fit the PnP pose ``res`` (in place) to its correspondences and the mask's outline together
+        (``contour_rounds``; :func:`~pgpose.initializers.contour.fit_contour`), kept where its
+        silhouette IoU beats ``iou`` (the pose's IoU before). It runs after :meth:`_select`, so the
+        PnP and retrieval poses are compared as they came, neither fitted to the outline."""
+        if self.cfg.contour_rounds <= 0 or self.scorer is None or mask is None or not mask.any() or len(corr) < 3:
+            return
+        if iou is None:
+            iou = self.scorer.iou(res.T_cam_obj, K, mask)
+        T = fit_contour(res.T_cam_obj, K, mask, self.scorer, corr.pts2d, corr.pts3d, corr.weights,
+                        contour_weight=self.cfg.contour_weight, rounds=self.cfg.contour_rounds,
+                        huber_px=self.cfg.rotation_huber_px, center=self.center,
+                        alpha_threshold=self.cfg.contour_alpha)
+        after = self.scorer.iou(T, K, mask)
+        kept = after > iou
+        res.info = {**res.info, "contour_fit": {"iou_before": round(iou, 4), "iou_after": round(after, 4), "kept": kept}}
+        if kept:
+            res.T_cam_obj = T
 
     def _ranked(self, pool: list[InitResult], corr: Any, K: np.ndarray) -> InitResult:
         """The best of ``pool``, its preferred pose's near-symmetric turns and the alternatives its

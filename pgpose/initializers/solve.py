@@ -105,6 +105,28 @@ def solve_pnp(
     return PnPSolution(T, inl, float(err[inl].mean()))
 
 
+def project_with_jacobian(P: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of camera-frame points and the projection's Jacobian.
+
+    Args:
+        P: (M, 3) camera-frame points in front of the camera.
+        K: (3, 3) intrinsics with last row (0, 0, 1) (skew allowed).
+
+    Returns:
+        ``(uv, J)``: (M, 2) pixels and (M, 2, 3) ``d uv / d P``.
+    """
+    fx, sk, fy = K[0, 0], K[0, 1], K[1, 1]
+    z = P[:, 2]
+    uv = (P @ K.T)[:, :2] / z[:, None]
+    J = np.zeros((len(z), 2, 3))
+    J[:, 0, 0] = fx / z
+    J[:, 0, 1] = sk / z
+    J[:, 0, 2] = -(fx * P[:, 0] + sk * P[:, 1]) / z**2
+    J[:, 1, 1] = fy / z
+    J[:, 1, 2] = -fy * P[:, 1] / z**2
+    return uv, J
+
+
 def refine_rotation(
     T_cam_obj: np.ndarray,
     K: np.ndarray,
@@ -146,7 +168,6 @@ def refine_rotation(
     T = np.array(T_cam_obj, np.float64)
     center = np.asarray(center, np.float64).reshape(3)
     K = np.asarray(K, np.float64)
-    fx, sk, fy = K[0, 0], K[0, 1], K[1, 1]
     R = T[:3, :3].copy()
     c = R @ center + T[:3, 3]
     X = pts3d - center
@@ -157,18 +178,10 @@ def refine_rotation(
         if front.sum() < 3:
             break
         P, Y, u = P[front], Y[front], pts2d[front]
-        z = P[:, 2]
-        proj = (P @ K.T)[:, :2] / z[:, None]
+        proj, Jp = project_with_jacobian(P, K)
         r = proj - u  # (m, 2)
         e = np.linalg.norm(r, axis=1)
         w = np.where(e <= huber_px, 1.0, huber_px / np.maximum(e, 1e-12))
-        # d proj / d P (m, 2, 3), for K with a zero last row but its 1 (skew allowed)
-        Jp = np.zeros((len(z), 2, 3))
-        Jp[:, 0, 0] = fx / z
-        Jp[:, 0, 1] = sk / z
-        Jp[:, 0, 2] = -(fx * P[:, 0] + sk * P[:, 1]) / z**2
-        Jp[:, 1, 1] = fy / z
-        Jp[:, 1, 2] = -fy * P[:, 1] / z**2
         # R <- exp(omega) R moves P by omega x Y = -[Y]x omega
         J = Jp @ -skew(torch.from_numpy(Y)).numpy()  # (m, 2, 3)
         A = np.einsum("m,mij,mik->jk", w, J, J)

@@ -62,6 +62,11 @@ class SilhouetteScorer:
         small = cv2.resize(mask.astype(np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5
         return self._render_at(T_cam_obj, K, mask.shape, channels), small
 
+    def render_all(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> dict | None:
+        """Every output of the render (``alpha``, ``depth``, ...) of a crop of ``shape`` (H, W) at
+        the scoring size; None when the object is behind the camera."""
+        return self._render_at(T_cam_obj, K, shape, channels="all")
+
     def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
         """The rendered silhouette (alpha > 0.5), rendered at the scoring size and resized to ``shape``.
 

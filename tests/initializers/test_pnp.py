@@ -147,7 +147,7 @@ def test_select_keeps_the_hypothesis_whose_silhouette_fits(toy_record) -> None:
     T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
     T_wrong[0, 3] += 0.03  # another viewpoint, off to the side: confident but wrong PnP
     for select, expect in ((False, "pnp"), (True, "retrieval")):
-        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select, fit_translation=False, rank=False))
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=select, fit_translation=False, contour_rounds=0, rank=False))
         init.attach(toy_record)
         init.source = _wrong_source(toy_record, K, T_wrong)
         res = init.initialize(img, K, mask)
@@ -167,7 +167,7 @@ def test_ranking_follows_the_correspondences(toy_record) -> None:
     T_wrong = T.copy()
     T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
     T_wrong[0, 3] += 0.03
-    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, flip_hypotheses=False))
+    init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, contour_rounds=0, flip_hypotheses=False))
     init.attach(toy_record)
     init.source = _wrong_source(toy_record, K, T_wrong)
     res = init.initialize(img, K, mask)
@@ -179,7 +179,7 @@ def test_ranking_follows_the_correspondences(toy_record) -> None:
     assert res.summary()["hypotheses"] == ranking
     p2, p3, w = res.correspondences  # handed on, so the pipeline can score the refined poses alike
     assert p2.shape == (len(p3), 2) and p3.shape[1] == 3 and w.shape == (len(p3),)
-    one = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, hypotheses=1))
+    one = PnPInitializer(PnPConfig(features="sift", min_inliers=6, fit_translation=False, contour_rounds=0, hypotheses=1))
     one.attach(toy_record)
     one.source = init.source
     assert one.initialize(img, K, mask).alternatives == []
@@ -341,3 +341,30 @@ def test_flip_hypotheses_are_handed_on(toy_record) -> None:
     for a, S in zip(flips, init.flips):
         np.testing.assert_allclose(a.T_cam_obj, res.T_cam_obj @ S)
     assert [h["agreement"] for h in res.info["hypotheses"]] == [None] * (len(res.alternatives) + 1)
+
+
+def test_pnp_contour_fit_corrects_shrunk_correspondences(toy_record) -> None:
+    img, mask, K, T = query_view(toy_record, 5, 0.0, size=128)
+    c = toy_record.center
+    X = toy_record.gaussians.means.detach().double().numpy()[::10][:80]
+    P = X @ T[:3, :3].T + T[:3, 3]
+    uv = (P @ K.T)[:, :2] / P[:, 2:]
+    from pgpose.correspondences.base import Correspondences
+
+    class Shrunk:  # 3D points pulled 10 % towards the centre, as regressed coordinates come
+        def correspond(self, image, K_, mask=None):
+            return Correspondences(uv, c + 0.9 * (X - c), np.ones(len(X)), {})
+
+    errs = {}
+    for rounds in (0, 3):
+        # the query is the Gaussians' own render, whose mask is alpha > 0.5
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, contour_rounds=rounds,
+                                        contour_alpha=0.5, flip_hypotheses=False))
+        init.attach(toy_record)
+        init.source = Shrunk()
+        res = init.initialize(img, K, mask)
+        errs[rounds] = np.linalg.norm(res.T_cam_obj[:3, 3] - T[:3, 3])
+        assert ("contour_fit" in res.info) == (rounds > 0)
+        if rounds:
+            assert res.info["contour_fit"]["kept"]
+    assert errs[3] < 0.5 * errs[0]
