@@ -20,7 +20,7 @@ to its correspondences and the mask's outline together
 (:func:`~pgpose.initializers.contour.fit_contour`): the correspondences' 3D points may scale
 about the object's centre, so their shrinkage no longer sets the distance, the outline does,
 and the rotation follows both (initial ADD(S) on default-profile ablation records 54.2 ->
-65.0 %, on held-out quick ones 44.2 -> 59.2 %).
+67.5 %, on held-out quick ones 44.2 -> 60.8 %).
 
 With ``select`` (and a query mask), the retrieval pose is computed as well and the two are
 compared by rendering: the one whose silhouette overlaps the query mask better is preferred
@@ -82,15 +82,18 @@ class PnPConfig:
                                             "rotation errors)")
     fit_depth_steps: int = cfg_field(0, "distances tried in that search (0: none; 11 raised the initial ADD(S) on two "
                                         "test sets by 1.7-3.3 points but lowered the demo box by 18.8, refined no better)")
-    fit_rotation_rounds: int = cfg_field(1, "after the translation fit, rounds of re-solving the rotation about the "
+    fit_rotation_rounds: int = cfg_field(0, "after the translation fit, rounds of re-solving the rotation about the "
                                             "fitted centre on all correspondences (Huber IRLS) and fitting the "
-                                            "translation again (0: none): PnP trades rotation against a wrong depth")
-    rotation_huber_px: float = cfg_field(3.0, "Huber threshold (px) of that rotation re-solve")
+                                            "translation again (0: none): PnP trades rotation against a wrong depth; "
+                                            "the outline fit below now does that job (with it, initial ADD(S) on the "
+                                            "ablation / held-out objects 1: 65.0 / 59.2 %, 0: 67.5 / 60.8 %)")
+    rotation_huber_px: float = cfg_field(3.0, "Huber threshold (px) of that rotation re-solve and of the outline fit")
     contour_rounds: int = cfg_field(5, "after the selection, renders of a joint fit of the PnP pose to the "
                                        "correspondences (their 3D points free to scale about the centre) and the query "
                                        "mask's outline (pgpose.initializers.contour; 0: none), kept where the silhouette "
-                                       "IoU improves (initial ADD(S) on the ablation / held-out / demo objects: 0: 54.2 / "
-                                       "44.2 / 81.2 %, 3: 64.2 / 56.7 / 84.4 %, 5: 65.0 / 59.2 / 84.4 %)")
+                                       "IoU improves (initial ADD(S) on the ablation / held-out / demo objects, with the "
+                                       "rotation re-solve: 0: 54.2 / 44.2 / 81.2 %, 3: 64.2 / 56.7 / 84.4 %, 5: 65.0 / "
+                                       "59.2 / 84.4 %; without it, 5: 67.5 / 60.8 / 84.4 %)")
     contour_weight: float = cfg_field(3.0, "weight of the outline term against the correspondences in that fit (initial / "
                                            "refined ADD(S) on the ablation objects, 3 rounds at alpha 0.5: 1: 60.0 / 84.2 %, "
                                            "3: 62.5 / 86.7 %, 10: 65.0 / 83.3 %; at alpha 0.7: 3: 64.2 / 84.2 %, 5: "
@@ -145,7 +148,8 @@ class PnPInitializer:
         self.source: Any = None
         self.source_error: str | None = None
         self.retrieval = RetrievalInitializer(self.cfg.retrieval) if (self.cfg.fallback or self.cfg.select) else None
-        self.scorer = SilhouetteScorer(self.cfg.select_size) if (self.cfg.select or self.cfg.fit_translation) else None
+        uses_scorer = self.cfg.select or self.cfg.fit_translation or self.cfg.contour_rounds > 0
+        self.scorer = SilhouetteScorer(self.cfg.select_size) if uses_scorer else None
         self.center = np.zeros(3)
         self.flips: list[np.ndarray] = []
 

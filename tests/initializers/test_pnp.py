@@ -293,7 +293,8 @@ def test_pnp_fits_the_translation_of_a_too_close_solution(toy_record) -> None:
     img, mask, K, T = query_view(toy_record, 5, 0.0)
     close = _moved(T, 0.85, 0.0)  # what regressed coordinates shrunk towards the centre give
     for fit in (False, True):
-        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, fit_translation=fit))
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, fit_translation=fit,
+                                        fit_rotation_rounds=1, contour_rounds=0))
         init.attach(toy_record)
         init.source = _wrong_source(toy_record, K, close)
         res = init.initialize(img, K, mask)
@@ -358,8 +359,8 @@ def test_pnp_contour_fit_corrects_shrunk_correspondences(toy_record) -> None:
     errs = {}
     for rounds in (0, 3):
         # the query is the Gaussians' own render, whose mask is alpha > 0.5
-        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, contour_rounds=rounds,
-                                        contour_alpha=0.5, flip_hypotheses=False))
+        init = PnPInitializer(PnPConfig(features="sift", min_inliers=6, select=False, fit_translation=False,
+                                        contour_rounds=rounds, contour_alpha=0.5, flip_hypotheses=False))
         init.attach(toy_record)
         init.source = Shrunk()
         res = init.initialize(img, K, mask)
