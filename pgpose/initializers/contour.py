@@ -14,6 +14,8 @@ nearest points on the mask's outline (point-to-line, the line along the outline)
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
@@ -21,6 +23,9 @@ from scipy.spatial import cKDTree
 from pgpose.errors import ShapeError
 from pgpose.initializers.solve import project_with_jacobian
 from pgpose.render.fixed import fit_longer_side
+
+if TYPE_CHECKING:
+    from pgpose.initializers.verify import SilhouetteScorer
 
 
 def mask_outline(mask: np.ndarray) -> np.ndarray:
@@ -94,7 +99,7 @@ def fit_contour(
     T_cam_obj: np.ndarray,
     K: np.ndarray,
     mask: np.ndarray,
-    scorer,
+    scorer: SilhouetteScorer,
     pts2d: np.ndarray,
     pts3d: np.ndarray,
     weights: np.ndarray | None = None,
@@ -167,7 +172,8 @@ def fit_contour(
         if len(uv) < 8:
             break
         if len(uv) > max_points:
-            uv, z = uv[np.linspace(0, len(uv) - 1, max_points).astype(int)], z[np.linspace(0, len(uv) - 1, max_points).astype(int)]
+            keep = np.linspace(0, len(uv) - 1, max_points).astype(int)
+            uv, z = uv[keep], z[keep]
         cam = np.linalg.solve(Ks, np.concatenate([uv, np.ones((len(uv), 1))], 1).T).T * z[:, None]
         Y = (cam - T[:3, 3]) @ T[:3, :3]  # object frame
         w_rim = contour_weight / len(Y)
