@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from pgpose.errors import ShapeError
+from pgpose.initializers.solve import checked_correspondences
 
 
 def correspondence_agreement(T_cam_obj: np.ndarray, K: np.ndarray, pts2d: np.ndarray, pts3d: np.ndarray,
@@ -36,15 +37,9 @@ def correspondence_agreement(T_cam_obj: np.ndarray, K: np.ndarray, pts2d: np.nda
     """
     T = np.asarray(T_cam_obj, np.float64)
     K = np.asarray(K, np.float64)
-    p2 = np.asarray(pts2d, np.float64).reshape(-1, 2)
-    p3 = np.asarray(pts3d, np.float64).reshape(-1, 3)
     if T.shape != (4, 4) or K.shape != (3, 3):
         raise ShapeError(f"correspondence_agreement: expected a (4, 4) pose and (3, 3) K, got {T.shape} and {K.shape}")
-    if len(p2) != len(p3):
-        raise ShapeError(f"correspondence_agreement: {len(p2)} 2D points but {len(p3)} 3D points")
-    w = np.ones(len(p2)) if weights is None else np.asarray(weights, np.float64).reshape(-1)
-    if len(w) != len(p2):
-        raise ShapeError(f"correspondence_agreement: {len(w)} weights for {len(p2)} correspondences")
+    p2, p3, w = checked_correspondences(pts2d, pts3d, weights, "correspondence_agreement")
     total = float(w.sum())
     if len(p2) == 0 or total <= 0:
         return 0.0

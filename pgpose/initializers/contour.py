@@ -20,8 +20,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from pgpose.errors import ShapeError
-from pgpose.initializers.solve import project_with_jacobian
+from pgpose.initializers.solve import checked_correspondences, project_with_jacobian
 from pgpose.render.fixed import fit_longer_side
 
 if TYPE_CHECKING:
@@ -145,13 +144,7 @@ def fit_contour(
     Raises:
         ShapeError: mismatched shapes.
     """
-    pts2d = np.asarray(pts2d, np.float64).reshape(-1, 2)
-    pts3d = np.asarray(pts3d, np.float64).reshape(-1, 3)
-    if len(pts2d) != len(pts3d):
-        raise ShapeError(f"fit_contour: {len(pts2d)} 2D points but {len(pts3d)} 3D points")
-    w = np.ones(len(pts2d)) if weights is None else np.asarray(weights, np.float64).reshape(-1)
-    if len(w) != len(pts2d):
-        raise ShapeError(f"fit_contour: {len(w)} weights for {len(pts2d)} correspondences")
+    pts2d, pts3d, w = checked_correspondences(pts2d, pts3d, weights, "fit_contour")
     T = np.array(T_cam_obj, np.float64)
     Ks, (sw, sh) = fit_longer_side(K, *mask.shape, scorer.size)
     small = cv2.resize(np.asarray(mask, np.float32), (sw, sh), interpolation=cv2.INTER_AREA) > 0.5

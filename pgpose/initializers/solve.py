@@ -30,6 +30,32 @@ class PnPSolution:
     reproj_error_px: float
 
 
+def checked_correspondences(pts2d: np.ndarray, pts3d: np.ndarray, weights: np.ndarray | None, where: str,
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """2D-3D correspondences as float64 arrays, with their shapes checked.
+
+    Args:
+        pts2d: (M, 2) pixel coordinates (anything that reshapes to it).
+        pts3d: (M, 3) object-frame points.
+        weights: (M,) confidences, or None for all ones.
+        where: the caller's name, for the error message.
+
+    Returns:
+        ``(pts2d (M, 2), pts3d (M, 3), weights (M,))``, float64.
+
+    Raises:
+        ShapeError: different numbers of 2D points, 3D points or weights.
+    """
+    p2 = np.asarray(pts2d, np.float64).reshape(-1, 2)
+    p3 = np.asarray(pts3d, np.float64).reshape(-1, 3)
+    if len(p2) != len(p3):
+        raise ShapeError(f"{where}: {len(p2)} 2D points but {len(p3)} 3D points")
+    w = np.ones(len(p2)) if weights is None else np.asarray(weights, np.float64).reshape(-1)
+    if len(w) != len(p2):
+        raise ShapeError(f"{where}: {len(w)} weights for {len(p2)} correspondences")
+    return p2, p3, w
+
+
 def solve_pnp(
     pts2d: np.ndarray,
     pts3d: np.ndarray,
@@ -67,10 +93,8 @@ def solve_pnp(
         ShapeError: mismatched shapes.
         ConfigError: unknown solver.
     """
-    pts2d = np.asarray(pts2d, dtype=np.float64).reshape(-1, 2)
-    pts3d = np.ascontiguousarray(np.asarray(pts3d, dtype=np.float64).reshape(-1, 3))
-    if len(pts2d) != len(pts3d):
-        raise ShapeError(f"solve_pnp: {len(pts2d)} 2D points but {len(pts3d)} 3D points")
+    pts2d, pts3d, _ = checked_correspondences(pts2d, pts3d, None, "solve_pnp")
+    pts3d = np.ascontiguousarray(pts3d)
     if solver not in SOLVERS:
         raise ConfigError(f"solve_pnp: unknown solver {solver!r}; known: {sorted(SOLVERS)}")
     n = len(pts2d)
@@ -161,10 +185,7 @@ def refine_rotation(
     Raises:
         ShapeError: mismatched shapes.
     """
-    pts2d = np.asarray(pts2d, np.float64).reshape(-1, 2)
-    pts3d = np.asarray(pts3d, np.float64).reshape(-1, 3)
-    if len(pts2d) != len(pts3d):
-        raise ShapeError(f"refine_rotation: {len(pts2d)} 2D points but {len(pts3d)} 3D points")
+    pts2d, pts3d, _ = checked_correspondences(pts2d, pts3d, None, "refine_rotation")
     T = np.array(T_cam_obj, np.float64)
     center = np.asarray(center, np.float64).reshape(3)
     K = np.asarray(K, np.float64)
