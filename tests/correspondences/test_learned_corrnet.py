@@ -524,3 +524,39 @@ def test_background_photos_are_the_same_in_every_process() -> None:
             "print(hashlib.md5(b''.join(np.ascontiguousarray(_photo(n)).tobytes() for n in TRAIN_PHOTOS)).hexdigest())")
     runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout for _ in range(2)}
     assert len(runs) == 1
+
+
+def test_the_schedule_follows_steps_or_time_whichever_is_further() -> None:
+    from pgpose.correspondences.learned.train import cosine_factor, schedule_progress
+
+    assert schedule_progress(50, 100, 1.0, 0.0) == 0.5  # no cap: steps alone
+    assert schedule_progress(50, 100, 10.0, 100.0) == 0.5  # the steps lead: the time does not matter
+    assert schedule_progress(0, 100, 4.0, 100.0) == 0.0  # the first steps' jitter does not count
+    assert schedule_progress(50, 100, 52.0, 100.0) == 0.5  # nor a time share within the slack of the steps'
+    assert schedule_progress(50, 100, 81.0, 100.0) == pytest.approx(0.8)  # a slow machine: time leads
+    assert schedule_progress(50, 100, 100.0, 100.0) == 1.0 and schedule_progress(50, 100, 150.0, 100.0) == 1.0
+    assert cosine_factor(0.0) == pytest.approx(1.0) and cosine_factor(1.0) == pytest.approx(0.05)
+    assert cosine_factor(0.5) == pytest.approx(0.525) and cosine_factor(2.0) == pytest.approx(0.05)
+
+
+def test_a_capped_training_ends_with_the_rate_decayed(gaussians, monkeypatch) -> None:
+    import pgpose.correspondences.learned.train as train
+
+    rates = []
+    step = torch.optim.Adam.step
+
+    def spy(self, *a, **k):
+        rates.append(self.param_groups[0]["lr"])
+        return step(self, *a, **k)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", spy)
+    clock = iter(np.arange(0.0, 1e4, 1.0))  # every reading of the clock one second later
+    monkeypatch.setattr(train.time, "perf_counter", lambda: float(next(clock)))
+    cfg = dataclasses.replace(TINY, iterations=100, max_seconds=6.0)
+    _, stats = train_corrnet(gaussians, BOX, ref_poses(), False, cfg, seed=0)
+    assert stats["stopped_early"] and stats["iterations"] < 10 and stats["time_scheduled_steps"] == stats["iterations"]
+    assert rates[-1] < 0.3 * cfg.lr  # by the last step the rate has come most of the way down
+    monkeypatch.undo()
+    _, free = train_corrnet(gaussians, BOX, ref_poses(), False, dataclasses.replace(TINY, iterations=3), seed=0)
+    assert free["time_scheduled_steps"] == 0 and not free["stopped_early"]
+

@@ -22,10 +22,12 @@ class CorrNetConfig:
                                               "the photos take 0.6, procedural textures the rest")
     iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores)")
     batch_size: int = cfg_field(16, "crops per iteration")
-    lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations)")
+    lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations, or over max_seconds where those run out first)")
     weight_decay: float = cfg_field(1e-4, "Adam weight decay")
-    max_seconds: float = cfg_field(330.0, "wall-clock cap of the training loop (0 = none); hitting it stops early "
-                                          "and makes the weights depend on the machine's speed")
+    max_seconds: float = cfg_field(330.0, "wall-clock cap of the training loop (0 = none); the learning rate decays "
+                                          "by steps or by this time, whichever is further along, so a machine too slow "
+                                          "for the planned steps ends annealed on fewer (and its weights then depend "
+                                          "on its speed: corrnet.json's time_scheduled_steps > 0)")
     threads: int = cfg_field(2, "torch threads while training (2: 1.85x the steps per second of 1 on an idle 2-core "
                                   "machine; results are reproducible for a fixed value)")
     cone_deg: float = cfg_field(25.0, "training views lie within this angle of a reference viewing direction")

@@ -37,16 +37,18 @@ def corrnet_stage(ctx: BuildContext, cfg: CorrNetConfig) -> dict[str, Any]:
 
 
 def early_stop_note(record_dir: str | Path) -> str | None:
-    """A warning when the record's network training hit its wall-clock cap, else None
-    (also None for a record without the network)."""
+    """A warning when the record's network training ran into its wall-clock cap (its learning
+    rate decayed by time, or it stopped early), else None (also None for a record without the
+    network)."""
     stats_file = Path(record_dir) / STATS_FILE
     if not stats_file.is_file():
         return None
     stats = json.loads(stats_file.read_text())
-    if not stats.get("stopped_early"):
+    if not stats.get("stopped_early") and not stats.get("time_scheduled_steps"):
         return None
-    return (f"the correspondence network stopped at its wall-clock cap (corrnet.max_seconds) after "
-            f"{stats.get('iterations')} of {stats.get('iterations_planned')} steps "
+    return (f"the correspondence network ran into its wall-clock cap (corrnet.max_seconds): its learning rate "
+            f"decayed by time, not by steps, and it trained {stats.get('iterations')} of "
+            f"{stats.get('iterations_planned')} steps "
             f"({stats.get('iterations_per_second', 0):.1f} steps/s; is the machine busy?): its weights depend on this "
             f"machine's speed and load, and another build with the same seed may differ. "
             f"--set corrnet.max_seconds=0 trains every step.")

@@ -48,6 +48,36 @@ def _mask_iou(logits: torch.Tensor, target: torch.Tensor) -> float:
     return float(((p & t).sum((1, 2)).float() / (p | t).sum((1, 2)).clamp_min(1).float()).mean())
 
 
+def schedule_progress(step: int, planned: int, elapsed: float, max_seconds: float, slack: float = 0.05) -> float:
+    """How far training has come, in [0, 1]: by steps or, under a time cap, by time, whichever
+    is further.
+
+    The learning rate follows this share (:func:`cosine_factor`), so a machine too slow for
+    ``planned`` steps within ``max_seconds`` still ends with the rate decayed, on fewer steps,
+    instead of being cut off at a high rate. The time share counts only once it runs ahead of
+    the steps by more than ``slack`` of the budget (it starts after the first ``slack *
+    max_seconds`` seconds and reaches 1 at the cap), so on a machine fast enough for the plan the
+    schedule depends on the step alone, and the weights on the seed alone, whatever the
+    jitter of the first steps.
+
+    Args:
+        step: Adam steps taken so far.
+        planned: the planned number of steps (> 0).
+        elapsed: seconds since the training loop began.
+        max_seconds: the loop's wall-clock cap (0: none).
+        slack: share of the budget the time must run ahead by before it sets the schedule.
+    """
+    done = step / planned
+    if max_seconds > 0:
+        done = max(done, (elapsed / max_seconds - slack) / (1.0 - slack))
+    return min(done, 1.0)
+
+
+def cosine_factor(done: float) -> float:
+    """Learning-rate factor at training share ``done``: cosine from 1 down to 0.05."""
+    return 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(max(done, 0.0), 1.0)))
+
+
 def train_corrnet(
     gaussians: GaussianModel,
     box3d: np.ndarray,
@@ -116,15 +146,17 @@ def train_corrnet(
                              relight_p=1.0, occlude_p=cfg.occlude_p, strength=cfg.augment)
             net = CorrNet(cfg.width).to(memory_format=torch.channels_last)
             opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-            sched = torch.optim.lr_scheduler.LambdaLR(
-                opt, lambda i: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(i, cfg.iterations) / cfg.iterations)))
             rots = axis_rotations(axis, cfg.sym_steps) if symmetric else None
             scale = torch.tensor(half, dtype=torch.float32)
             net.train()
             t_loop = time.perf_counter()
             logs: dict[str, float] = {}
-            it = 0
+            it = timed_steps = 0
             for it in range(1, cfg.iterations + 1):
+                done = schedule_progress(it - 1, cfg.iterations, time.perf_counter() - t_loop, cfg.max_seconds)
+                timed_steps += done > (it - 1) / cfg.iterations
+                for group in opt.param_groups:
+                    group["lr"] = cfg.lr * cosine_factor(done)
                 b = make_batch(bank, rng.integers(len(bank), size=cfg.batch_size), pool, rng,
                                relight_p=cfg.relight_p, occlude_p=cfg.occlude_p, strength=cfg.augment)
                 mask, coords, valid = downsample_targets(b["mask"], b["coords"], STRIDE)
@@ -137,7 +169,6 @@ def train_corrnet(
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
-                sched.step()
                 logs = {"loss": float(loss.detach()), "mask": float(lm.detach()), "coord_l1": float(l1)}
                 if progress is not None:
                     progress(total - cfg.iterations + it, total, logs)
@@ -174,6 +205,7 @@ def train_corrnet(
         "val_mask_iou": viou,
         "val_coord_l1": float(vl1),
         "stopped_early": it < cfg.iterations,
+        "time_scheduled_steps": int(timed_steps),
         "precision": precision,
         "bank_entries": len(bank),
         "reference_entries": n_ref,
