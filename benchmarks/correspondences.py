@@ -195,7 +195,14 @@ def main() -> None:
                 if step % 50 == 0 or step == total:
                     print(f"[{name}] corrnet {step}/{total} {logs}", flush=True)
 
-            weights, stats = train_corrnet(record.gaussians, obj.box3d, poses, obj.symmetric, cfg, args.seed, show)
+            refs = None
+            if cfg.reference_crops > 0:  # as the build trains it: crops of the real reference frames join the bank
+                from pgpose.build import _segment
+                frames = obj.reference.frames
+                refs = ([f.image() for f in frames], _segment(obj, apply_profile("full", args.profile, args.set)[0]),
+                        np.stack([f.K for f in frames]))
+            weights, stats = train_corrnet(record.gaussians, obj.box3d, poses, obj.symmetric, cfg, args.seed, show,
+                                           references=refs)
             model = CorrNetModel(weights)
             if args.save_weights:
                 Path(args.save_weights).mkdir(parents=True, exist_ok=True)
