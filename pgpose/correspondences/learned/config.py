@@ -20,9 +20,11 @@ class CorrNetConfig:
     clutter_fraction: float = cfg_field(0.25, "share of the background tiles that are dead-leaves clutter (discs and "
                                               "polygons of power-law sizes, 30 % of them in the object's own colours); "
                                               "the photos take 0.6, procedural textures the rest")
-    iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores)")
+    iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores in bfloat16, "
+                                      "~0.2-0.3 s in float32)")
     batch_size: int = cfg_field(16, "crops per iteration")
-    lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations, or over max_seconds where those run out first)")
+    lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations, or over max_seconds "
+                                "where the time runs out first)")
     weight_decay: float = cfg_field(1e-4, "Adam weight decay")
     max_seconds: float = cfg_field(330.0, "wall-clock cap of the training loop (0 = none); the learning rate decays "
                                           "by steps or by this time, whichever is further along, so a machine too slow "
