@@ -30,11 +30,12 @@ class PipelineConfig:
                                                  "rule of hypothesis_tolerance)")
     hypothesis_tolerance: float = cfg_field(0.3, "without correspondences, hypotheses whose refined loss is within "
                                                  "this fraction of the lowest are ranked by edge agreement")
-    mask_rounds: int = cfg_field(2, "where the pipeline segmented the query itself: re-segment the crop this many "
+    mask_rounds: int = cfg_field(1, "where the pipeline segmented the query itself: re-segment the crop this many "
                                     "times with the refined pose's silhouette as the GrabCut prior and refine again "
                                     "(a refiner taking again=True runs only its fine stage; a given mask is trusted; "
-                                    "0: the first mask stands; refined ADD(S) ablation / held-out objects: 0 rounds "
-                                    "64.2 / 56.7 %, 2 rounds 69.2 / 61.7 %)")
+                                    "0: the first mask stands; refined ADD(S), default-profile ablation objects + "
+                                    "demo objects: 0 rounds 80.8 + 87.5 %, 1 round 80.8 + 90.6 %, 2 rounds 80.8 + "
+                                    "90.6 % at 11 % more time per frame than 1)")
     flip_check: float = cfg_field(0.3, "relit score (the share of the crop's appearance the render cannot explain "
                                        "under any directional light) above which a refined pose is compared with its "
                                        "near-symmetric turns (1 or more: never)")

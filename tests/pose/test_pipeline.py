@@ -7,6 +7,7 @@ import pytest
 
 from pgpose.errors import ConfigError
 from pgpose.pose import PosePipeline, cut, draw_pose, make_crop, mask_bbox, square_window, write_overlay
+from pgpose.pose.settings import PipelineConfig
 from pgpose.pose.toy import render_view
 from pgpose.templates import load_templates
 
@@ -235,7 +236,7 @@ def test_pipeline_settings_come_from_the_variant(toy_record) -> None:
     old = resolve("full").to_dict()
     del old["components"]["pipeline"], old["configs"]["pipeline"]
     legacy = PosePipeline(toy_record, ResolvedVariant.from_dict(old), query_segmenter="dataset")
-    assert legacy.mask_rounds == 2 and legacy.settings.query.prior_weight == 0.3
+    assert legacy.settings == PipelineConfig()
 
 
 def test_detail_crop_is_the_working_window_sharper(toy_record, frame) -> None:
