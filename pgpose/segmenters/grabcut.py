@@ -118,9 +118,13 @@ def grabcut_with_silhouette(image: np.ndarray, mask: np.ndarray, silhouette: np.
 
     Labels: farther than ``band`` pixels outside the silhouette is certain background (a mask
     that bled into the background loses the bleed); inside both the mask and the silhouette,
-    eroded by ``band``, certain object; the rest of the band, and whatever mask or silhouette
-    claim, probable object, so colour decides where the two disagree near the contour (an
-    occluder over the object, a dark edge the mask missed).
+    eroded by ``band``, certain object; the rest of the mask near the silhouette probable
+    object; everything else near the silhouette, including what only the silhouette covers,
+    probable background. Colour decides where the two disagree: an edge of the object that the
+    mask missed comes back when it has the object's colours, while an occluder that the mask
+    left out and a silhouette at a slightly wrong pose covers stays out (seeding it as probable
+    object let GrabCut take occluders in: refined ADD(S) on the default-profile ablation objects
+    80.8 -> 82.5 %, the demo's unchanged).
 
     Args:
         image: (H, W, 3) uint8 RGB crop.
@@ -149,7 +153,7 @@ def grabcut_with_silhouette(image: np.ndarray, mask: np.ndarray, silhouette: np.
     core = cv2.erode((sil & mask).astype(np.uint8), k) > 0
     labels = np.full(mask.shape, cv2.GC_BGD, np.uint8)
     labels[near] = cv2.GC_PR_BGD
-    labels[near & (mask | sil)] = cv2.GC_PR_FGD
+    labels[near & mask] = cv2.GC_PR_FGD
     labels[core] = cv2.GC_FGD
     if not core.any():
         return mask, False

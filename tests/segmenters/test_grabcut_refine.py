@@ -80,6 +80,24 @@ def test_silhouette_prior_keeps_an_occluder_out() -> None:
     assert mask_iou(new, visible) > 0.9 and not (new & occ).sum() > 0.1 * occ.sum()
 
 
+def test_silhouette_prior_does_not_claim_what_only_the_render_covers() -> None:
+    img, true = _scene()
+    # an occluder coloured like the background lies across the object's top edge: the mask
+    # leaves it out, the render at a slightly wrong pose covers it
+    occ = np.zeros_like(true)
+    occ[16:30, 28:72] = True
+    img[occ] = cv2.GaussianBlur(img, (0, 0), 6.0)[occ]
+    visible = true & ~occ
+    new, refined = grabcut_with_silhouette(img, visible, true | occ, band=3)
+    assert refined and (new & occ).sum() < 0.1 * (occ & ~visible).sum()
+    # a strip of the object that the mask missed comes back: its colour is the object's
+    missed = true.copy()
+    missed[:, 60:] = False
+    img2, _ = _scene()
+    new, refined = grabcut_with_silhouette(img2, missed, true, band=3)
+    assert refined and mask_iou(new, true) > 0.9 > mask_iou(missed, true)
+
+
 def test_silhouette_prior_edge_cases() -> None:
     img, true = _scene()
     empty = np.zeros_like(true)
