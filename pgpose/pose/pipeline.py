@@ -8,7 +8,8 @@ Steps of :meth:`PosePipeline.estimate`:
    the crop's K is exact (:mod:`pgpose.pose.crop`), so the pose found in the crop is the pose
    in the given image's camera;
 3. *init*: the variant's initialiser (``pnp`` with its retrieval fallback, or ``retrieval``);
-4. *refine*: the variant's refiner (``gs`` or ``none``) on each hypothesis, the best kept; where
+4. *refine*: the variant's refiner (``gs`` or ``none``) on each hypothesis (by default ranked
+   after the coarse stages, the winner alone refined at the fine stage), the best kept; where
    the pipeline segmented the query itself, the mask rounds (re-segment with the refined
    silhouette, refine again);
 5. *flip check*: a refined pose whose render cannot explain the crop under any directional
@@ -274,12 +275,17 @@ class PosePipeline:
         :class:`RefineResult` lists every candidate's initialiser, refined loss, refined pose,
         edge agreement (where it was needed) and the share of the initialiser's correspondences
         the refined pose explains (``agreement``, where there were correspondences) in
-        ``info["hypotheses"]``.
+        ``info["hypotheses"]``. With ``hypothesis_stage="coarse"`` (and a refiner taking
+        ``part``) the candidates are refined and ranked at the coarse stages only, and the
+        winner alone goes on through the fine stage; its iterations and seconds count both.
         """
         cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
+        coarse = len(cands) > 1 and self.settings.hypothesis_stage == "coarse" and accepts_keyword(self.refiner, "part")
         results, scores = [], []
         for c in cands:
             extra = {"matches": c.matches} if self._refiner_takes_matches and c.matches is not None else {}
+            if coarse:
+                extra["part"] = "coarse"
             r = self.refiner.refine(image, K, mask, c.T_cam_obj, **extra)
             results.append(r)
             score = {"initializer": c.name, "loss": None if not np.isfinite(r.loss) else float(r.loss)}
@@ -304,6 +310,13 @@ class PosePipeline:
                     scores[i]["edges"] = round(self._silhouette_scorer().orientation(results[i].T_cam_obj, K, image, mask), 4)
                 k = max(near, key=lambda i: scores[i]["edges"])
         best = results[k]
+        if coarse:
+            extra = {"matches": cands[k].matches} if self._refiner_takes_matches and cands[k].matches is not None else {}
+            fine = self.refiner.refine(image, K, mask, best.T_cam_obj, part="fine", **extra)
+            fine.initial_loss = best.initial_loss
+            fine.iterations += best.iterations
+            fine.seconds += best.seconds
+            best = fine
         best.info = {**best.info, "from": cands[k].name}
         if len(cands) > 1:
             best.info = {**best.info, "hypotheses": scores}

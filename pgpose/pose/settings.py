@@ -16,6 +16,9 @@ from pgpose.correspondences.learned.segmenter import LearnedSegmenterConfig
 from pgpose.errors import ConfigError
 from pgpose.registry import register
 
+#: When the pipeline ranks refined hypotheses (``PipelineConfig.hypothesis_stage``).
+HYPOTHESIS_STAGES = ("fine", "coarse")
+
 
 @dataclass
 class PipelineConfig:
@@ -28,6 +31,12 @@ class PipelineConfig:
                                                  "with the lowest loss * (1 - this * agreement) wins, agreement being "
                                                  "the share of the correspondences its refined pose explains (0: the "
                                                  "rule of hypothesis_tolerance)")
+    hypothesis_stage: str = cfg_field("coarse", "'coarse': hypotheses are ranked after the refiner's coarse stages and "
+                                                "the winner alone is refined at the fine stage (refiners taking "
+                                                "part=...; others refine every hypothesis fully); 'fine': every "
+                                                "hypothesis is refined through all stages, then ranked (refined ADD(S), "
+                                                "default-profile ablation + demo objects: fine 82.5 + 90.6 %, coarse "
+                                                "83.3 + 90.6 %, init + refine 0.83x)")
     hypothesis_tolerance: float = cfg_field(0.3, "without correspondences, hypotheses whose refined loss is within "
                                                  "this fraction of the lowest are ranked by edge agreement")
     mask_rounds: int = cfg_field(1, "where the pipeline segmented the query itself: re-segment the crop this many "
@@ -51,6 +60,9 @@ class PipelineConfig:
                               f"{self.margin}")
         if not 0.0 <= self.hypothesis_agreement <= 1.0:
             raise ConfigError(f"pipeline: hypothesis_agreement must be in [0, 1], got {self.hypothesis_agreement}")
+        if self.hypothesis_stage not in HYPOTHESIS_STAGES:
+            raise ConfigError(f"pipeline: hypothesis_stage must be one of {', '.join(HYPOTHESIS_STAGES)}, "
+                              f"got {self.hypothesis_stage!r}")
         if self.mask_rounds < 0:
             raise ConfigError(f"pipeline: mask_rounds must be >= 0, got {self.mask_rounds}")
         if min(self.flip_check, self.flip_margin, self.flip_tolerance, self.hypothesis_tolerance) < 0:

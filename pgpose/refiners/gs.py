@@ -60,6 +60,9 @@ from pgpose.types import check_pose
 #: Photometric models of the ``gs`` refiner (``GSRefinerConfig.photometric``).
 PHOTOMETRIC_MODELS = ("relit", "affine")
 
+#: Which of its coarse-to-fine stages :meth:`GSRefiner.refine` runs (its ``part`` argument).
+REFINE_PARTS = ("all", "coarse", "fine")
+
 
 @dataclass
 class GSRefinerConfig:
@@ -180,16 +183,31 @@ class GSRefiner:
         return torch.from_numpy(K.copy()), torch.from_numpy(p2), torch.from_numpy(p3), float(side)
 
     def refine(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, T_init: np.ndarray,
-               matches: tuple[np.ndarray, np.ndarray] | None = None, again: bool = False) -> RefineResult:
+               matches: tuple[np.ndarray, np.ndarray] | None = None, again: bool = False,
+               part: str = "all") -> RefineResult:
         """Refine ``T_init`` against a query crop (see :meth:`_refine`; runs with ``cfg.threads``).
 
         ``again``: ``T_init`` is itself a refined pose (a new mask came after it), so only the
         ``again_sizes`` / ``again_iterations`` stages run.
+        ``part``: ``"all"`` stages, only the ``"coarse"`` ones (all but the last; the only one
+        where there is one) or only the ``"fine"`` (last) one, so that a caller can rank
+        hypotheses after the coarse stages and finish only the winner (with a single stage,
+        ``"fine"`` scores ``T_init`` without steps).
+
+        Raises:
+            ConfigError: an unknown ``part``.
         """
+        if part not in REFINE_PARTS:
+            raise ConfigError(f"refiner 'gs': part must be one of {', '.join(REFINE_PARTS)}, got {part!r}")
         before = torch.get_num_threads()
         if self.cfg.threads > 0:
             torch.set_num_threads(self.cfg.threads)
-        stages = (self.cfg.again_sizes, self.cfg.again_iterations) if again else (self.cfg.sizes, self.cfg.iterations)
+        sizes, iters = (self.cfg.again_sizes, self.cfg.again_iterations) if again else (self.cfg.sizes, self.cfg.iterations)
+        if part == "coarse" and len(sizes) > 1:
+            sizes, iters = sizes[:-1], iters[:-1]
+        elif part == "fine":
+            sizes, iters = sizes[-1:], (iters[-1:] if len(sizes) > 1 else [0])
+        stages = (list(sizes), list(iters))
         try:
             return self._refine(image, K, mask, T_init, matches, stages)
         finally:

@@ -107,6 +107,37 @@ def test_alternative_hypotheses_are_refined_and_the_lower_loss_kept(toy_record, 
         assert summary["from"] == ref.info["from"] and len(summary["hypotheses"]) == 2
 
 
+@pytest.mark.parametrize("stage", ["coarse", "fine"])
+def test_hypotheses_ranked_after_the_coarse_stages_finish_only_the_winner(toy_record, frame, stage) -> None:
+    from pgpose.initializers.base import InitResult
+
+    img, mask, K, T = frame
+    two = ["refiner.sizes=[48,64]", "refiner.iterations=[3,3]", f"pipeline.hypothesis_stage={stage}"]
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=two)
+    parts = []
+    refine = pipe.refiner.refine
+
+    def recording(*args, **kwargs):
+        parts.append(kwargs.get("part", "all"))
+        return refine(*args, **kwargs)
+
+    pipe.refiner.refine = recording
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    bad = T.copy()
+    bad[:3, 3] += [0.03, 0.02, 0.05]
+    init = InitResult(bad, "pnp", alternatives=[InitResult(T, "retrieval")])
+    ref = pipe._refine_best(cut(img, crop), crop.K, cut(mask, crop), init)
+    assert ref.info["from"] == "retrieval" and len(ref.info["hypotheses"]) == 2
+    if stage == "coarse":
+        assert parts == ["coarse", "coarse", "fine"]
+        assert [s["size"] for s in ref.info["stages"]] == [64]
+    else:
+        assert parts == ["all", "all"] and [s["size"] for s in ref.info["stages"]] == [48, 64]
+    assert PosePipeline(toy_record, "full", query_segmenter="dataset").settings.hypothesis_stage == "coarse"
+    with pytest.raises(ConfigError, match="hypothesis_stage"):
+        PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=["pipeline.hypothesis_stage=middle"])
+
+
 def _same_loss_pipeline(toy_record, frame):
     """A full pipeline whose refiner keeps each pose and reports the same loss, and the frame's crop."""
     from pgpose.refiners.base import RefineResult

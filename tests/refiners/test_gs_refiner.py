@@ -230,6 +230,35 @@ def test_refining_again_runs_only_the_again_stages(toy_record, scene) -> None:
     assert accepts_keyword(ref, "again") and not accepts_keyword(registry.build("refiner", "none"), "again")
 
 
+def test_refining_in_parts_runs_the_coarse_then_the_fine_stages(toy_record, scene) -> None:
+    img, mask, T_gt = scene
+    T0 = _perturb(T_gt, np.array([1.0, 0.3, 0.0]), 12.0, np.array([0.01, -0.005, 0.0]))
+    ref = registry.build("refiner", "gs", CFG)
+    ref.attach(toy_record)
+    coarse = ref.refine(img, K, mask, T0, part="coarse")
+    assert [s["size"] for s in coarse.info["stages"]] == [64] and coarse.iterations <= 30
+    fine = ref.refine(img, K, mask, coarse.T_cam_obj, part="fine")
+    assert [s["size"] for s in fine.info["stages"]] == [128] and fine.iterations <= 20
+    whole = ref.refine(img, K, mask, T0)
+    # the parts end about where the whole refinement does (the fine part re-centres its
+    # increment and restarts Adam, as each stage of the whole does), both near the truth
+    r, t = _errors(fine.T_cam_obj, whole.T_cam_obj)
+    assert r < 1.5 and t < 0.002, (r, t)
+    r0, t0 = _errors(T0, T_gt)
+    r1, t1 = _errors(fine.T_cam_obj, T_gt)
+    assert r1 < 0.4 * r0 and t1 < 0.4 * t0, (r0, t0, r1, t1)
+    assert abs(fine.loss - whole.loss) < 0.1 * whole.loss
+    # one stage: 'coarse' runs it, 'fine' only scores the pose
+    one = GSRefiner(GSRefinerConfig(sizes=[96], iterations=[6]))
+    one.attach(toy_record)
+    assert one.refine(img, K, mask, T0, part="coarse").iterations > 0
+    scored = one.refine(img, K, mask, T0, part="fine")
+    assert scored.iterations == 0 and np.array_equal(scored.T_cam_obj, T0) and np.isfinite(scored.loss)
+    with pytest.raises(ConfigError, match="part"):
+        ref.refine(img, K, mask, T0, part="middle")
+    assert accepts_keyword(ref, "part") and not accepts_keyword(registry.build("refiner", "none"), "part")
+
+
 def test_silhouette_loss_weighs_opacity_outside_the_mask() -> None:
     m = torch.zeros(16, 16, dtype=torch.float64)
     m[4:12, 4:12] = 1
