@@ -251,7 +251,7 @@ class PosePipeline:
                 break
             mask = new
             src = next((c for c in [init, *init.alternatives] if c.name == ref.info.get("from")), init)
-            extra = {"matches": src.matches} if self._refiner_takes_matches and src.matches is not None else {}
+            extra = self._match_kwargs(src)
             if self._refiner_takes_again:
                 extra["again"] = True
             again = self.refiner.refine(image, K, mask, ref.T_cam_obj, **extra)
@@ -263,6 +263,12 @@ class PosePipeline:
         if rounds:
             ref.info = {**ref.info, "mask_rounds": rounds}
         return ref, mask
+
+    def _match_kwargs(self, hypothesis: Any) -> dict[str, Any]:
+        """``{"matches": ...}`` for the refiner where it takes them and ``hypothesis`` has them."""
+        if self._refiner_takes_matches and hypothesis.matches is not None:
+            return {"matches": hypothesis.matches}
+        return {}
 
     def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
@@ -276,14 +282,16 @@ class PosePipeline:
         edge agreement (where it was needed) and the share of the initialiser's correspondences
         the refined pose explains (``agreement``, where there were correspondences) in
         ``info["hypotheses"]``. With ``hypothesis_stage="coarse"`` (and a refiner taking
-        ``part``) the candidates are refined and ranked at the coarse stages only, and the
-        winner alone goes on through the fine stage; its iterations and seconds count both.
+        ``part``) the candidates are refined and ranked at the coarse stages only (the losses
+        and poses in ``info["hypotheses"]`` are those of the coarse stages), and the winner
+        alone goes on through the fine stage; its iterations and seconds count both, its
+        ``initial_loss`` is that of the coarse stages.
         """
         cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
         coarse = len(cands) > 1 and self.settings.hypothesis_stage == "coarse" and accepts_keyword(self.refiner, "part")
         results, scores = [], []
         for c in cands:
-            extra = {"matches": c.matches} if self._refiner_takes_matches and c.matches is not None else {}
+            extra = self._match_kwargs(c)
             if coarse:
                 extra["part"] = "coarse"
             r = self.refiner.refine(image, K, mask, c.T_cam_obj, **extra)
@@ -311,8 +319,7 @@ class PosePipeline:
                 k = max(near, key=lambda i: scores[i]["edges"])
         best = results[k]
         if coarse:
-            extra = {"matches": cands[k].matches} if self._refiner_takes_matches and cands[k].matches is not None else {}
-            fine = self.refiner.refine(image, K, mask, best.T_cam_obj, part="fine", **extra)
+            fine = self.refiner.refine(image, K, mask, best.T_cam_obj, part="fine", **self._match_kwargs(cands[k]))
             fine.initial_loss = best.initial_loss
             fine.iterations += best.iterations
             fine.seconds += best.seconds

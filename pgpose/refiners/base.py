@@ -23,7 +23,8 @@ class RefineResult:
         T_cam_obj: (4, 4) float64 refined object-to-camera pose (metres).
         name: the refiner (``gs`` or ``none``).
         loss: final loss at the finest resolution (NaN when nothing was optimised).
-        initial_loss: loss of the initial pose at the finest resolution (NaN likewise).
+        initial_loss: loss of the initial pose at the finest resolution (NaN likewise; at the
+            coarse stages' finest where the pipeline ranked hypotheses there).
         iterations: optimisation steps taken over all resolutions.
         seconds: wall time.
         status: ``"ok"`` or why the pose was returned unchanged.
