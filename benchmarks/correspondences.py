@@ -197,10 +197,10 @@ def main() -> None:
 
             refs = None
             if cfg.reference_crops > 0:  # as the build trains it: crops of the real reference frames join the bank
-                from pgpose.build import _segment
-                frames = obj.reference.frames
-                refs = ([f.image() for f in frames], _segment(obj, apply_profile("full", args.profile, args.set)[0]),
-                        np.stack([f.K for f in frames]))
+                from pgpose.build import segment_references
+                from pgpose.correspondences.learned.stage import reference_inputs
+                variant = apply_profile("full", args.profile, args.set)[0]
+                refs = reference_inputs(obj, segment_references(obj, variant))
             weights, stats = train_corrnet(record.gaussians, obj.box3d, poses, obj.symmetric, cfg, args.seed, show,
                                            references=refs)
             model = CorrNetModel(weights)

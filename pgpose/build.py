@@ -192,7 +192,8 @@ def record_key(variant: ResolvedVariant, stage_configs: dict[str, Any]) -> str:
     return f"{variant.components['representation']}-{digest}"
 
 
-def _segment(obj: ObjectData, variant: ResolvedVariant) -> list[np.ndarray]:
+def segment_references(obj: ObjectData, variant: ResolvedVariant) -> list[np.ndarray]:
+    """(H, W) bool masks of ``obj``'s reference frames by the variant's segmenter, as the build uses them."""
     seg = variant.build("segmenter")
     frames = obj.reference.frames
     if hasattr(seg, "segment_sequence"):
@@ -249,7 +250,7 @@ def build_object(
     if ck.has_checkpoint("segment"):
         masks = [m.numpy().astype(bool) for m in ck.load_checkpoint("segment")["masks"]]
     else:
-        masks = timed("segment", lambda: _segment(obj, resolved))
+        masks = timed("segment", lambda: segment_references(obj, resolved))
         ck.save_checkpoint("segment", {"masks": [torch.from_numpy(m) for m in masks]})
     if progress:
         progress("segment", 1, 1, {})

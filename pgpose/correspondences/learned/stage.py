@@ -14,6 +14,13 @@ from pgpose.correspondences.learned.model import STATS_FILE, WEIGHTS_FILE
 from pgpose.correspondences.learned.train import train_corrnet
 
 
+def reference_inputs(obj: Any, masks: Any) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """``(images, masks, Ks (N, 3, 3))`` of ``obj``'s reference frames: the ``references`` that
+    :func:`train_corrnet` crops into its bank."""
+    frames = obj.reference.frames
+    return [f.image() for f in frames], list(masks), np.stack([f.K for f in frames])
+
+
 @build_stage("corrnet", config=CorrNetConfig, order=20)
 def corrnet_stage(ctx: BuildContext, cfg: CorrNetConfig) -> dict[str, Any]:
     """Train CorrNet from the record's Gaussians and the reference poses.
@@ -27,10 +34,7 @@ def corrnet_stage(ctx: BuildContext, cfg: CorrNetConfig) -> dict[str, Any]:
         if ctx.progress is not None:
             ctx.progress("corrnet", step, total, logs)
 
-    frames = ctx.obj.reference.frames
-    refs = None
-    if cfg.reference_crops > 0:
-        refs = ([f.image() for f in frames], list(ctx.masks), np.stack([f.K for f in frames]))
+    refs = reference_inputs(ctx.obj, ctx.masks) if cfg.reference_crops > 0 else None
     weights, stats = train_corrnet(ctx.gaussians, ctx.obj.box3d, poses, ctx.obj.symmetric, cfg, ctx.seed, progress,
                                    references=refs)
     return {WEIGHTS_FILE: weights, STATS_FILE: stats}
