@@ -21,7 +21,10 @@ def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_mas
 
 
 def print_summary(console: Console, summary: dict, title: str, n_seeds: int) -> None:
-    """Table 1 style: ADD(S)@0.1d per object for init and refined, plus the cm-degree metrics."""
+    """Table 1 style: ADD(S)@0.1d per object for init and refined (and their best hypotheses, where
+    the summary has them), plus the cm-degree metrics."""
+    from pgpose.eval.report import table_rows
+
     objs = list(summary["objects"])
     t = Table(title=title)
     t.add_column("ADD(S)@0.1d %")
@@ -29,8 +32,8 @@ def print_summary(console: Console, summary: dict, title: str, n_seeds: int) -> 
         t.add_column(o, justify="right")
     t.add_column("Avg.", justify="right", style="bold")
     fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if n_seeds > 1 else (lambda d: f"{d['mean']:.1f}")
-    for tag in ("init", "refined"):
-        t.add_row(tag, *(fmt(summary["objects"][o][f"{tag}/adds_0.1d"]) for o in objs), fmt(summary["average"][f"{tag}/adds_0.1d"]))
+    for tag, label in table_rows(summary):
+        t.add_row(label, *(fmt(summary["objects"][o][f"{tag}/adds_0.1d"]) for o in objs), fmt(summary["average"][f"{tag}/adds_0.1d"]))
     for key in ("5cm5deg", "proj2d_5px"):
         t.add_row(f"refined {key}", *(fmt(summary["objects"][o][f"refined/{key}"]) for o in objs), fmt(summary["average"][f"refined/{key}"]))
     console.print(t)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from pgpose.eval.runner import RATE_KEYS
+from pgpose.eval.runner import BEST_TAGS, RATE_KEYS
 from pgpose.record.atomic import atomic_write_text
 
 
@@ -19,12 +19,22 @@ def _pm(d: dict[str, float], n_seeds: int) -> str:
     return f"{d['mean']:.1f} ± {d['std']:.1f}" if n_seeds > 1 else f"{d['mean']:.1f}"
 
 
+def table_rows(summary: dict[str, Any], variant: str = "") -> list[tuple[str, str]]:
+    """``(tag, label)`` of the ADD(S)@0.1d rows: the initial and refined poses and, where the
+    summary has them, the best hypothesis of each (:data:`~pgpose.eval.runner.BEST_TAGS`)."""
+    name = f"{variant} " if variant else ""
+    rows = [("init", f"{name}init"), ("refined", variant or "refined")]
+    if all(f"{t}/adds_0.1d" in summary["average"] for t in BEST_TAGS):
+        rows += [("init_best", f"{name}init, best hypothesis"), ("refined_best", f"{name}refined, best hypothesis")]
+    return rows
+
+
 def table1_markdown(summary: dict[str, Any], variant: str, n_seeds: int) -> str:
     """The paper's Table 1 layout: ADD(S)@0.1d per object, init and refined rows, plus other metrics."""
     objs = list(summary["objects"])
     head = ["", *objs, "Avg."]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for tag, label in (("init", f"{variant} init"), ("refined", variant)):
+    for tag, label in table_rows(summary, variant):
         cells = [_pm(summary["objects"][o][f"{tag}/adds_0.1d"], n_seeds) for o in objs]
         cells.append(_pm(summary["average"][f"{tag}/adds_0.1d"], n_seeds))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
@@ -44,6 +54,8 @@ def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
     buf = io.StringIO()
     fields = ["variant", "object", "seed", "sequence", "frame", "status"]
     fields += [f"{t}_{k}" for t in ("init", "refined") for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d")]
+    best = [t for t in BEST_TAGS if any(t in r for r in rows)]
+    fields += [f"{t}_{k}" for t in best for k in ("adds", "adds_0.1d", "hypothesis")]
     stages = sorted({k for r in rows for k in (r.get("timings") or {})})
     fields += [f"time_{s}" for s in stages]
     scores = sorted({k for r in rows for k in (r.get("quality") or {})})
@@ -54,6 +66,9 @@ def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
         line = {k: r[k] for k in fields[:6]}
         for t in ("init", "refined"):
             for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d"):
+                line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
+        for t in best:
+            for k in ("adds", "adds_0.1d", "hypothesis"):
                 line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
         for s in stages:
             line[f"time_{s}"] = (r.get("timings") or {}).get(s, "")

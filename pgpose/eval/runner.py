@@ -3,7 +3,10 @@
 For each object folder under a OnePose-layout root, the record is built from sequence ``-1``
 (:func:`pgpose.build.build_object`), every frame of the test sequences is estimated with
 :class:`pgpose.pose.PosePipeline`, and the initial and refined poses are scored with ADD(S)
-(ADD-S for symmetric objects), 1/3/5 cm-degree and Proj2D. Per-frame results are appended to a
+(ADD-S for symmetric objects), 1/3/5 cm-degree and Proj2D; so is the pose closest to the truth
+among the initialiser's ranked hypotheses (``init_best``) and among the refined ones
+(``refined_best``; the runners-up as they were after the refiner's coarse stages), which says
+how much a better choice between the hypotheses could gain. Per-frame results are appended to a
 JSON-lines journal in the output folder as they are produced, so an interrupted evaluation
 continues where it stopped; with the same seeds the numbers are reproduced exactly.
 """
@@ -26,6 +29,10 @@ from pgpose.types import ObjectData
 
 #: Metrics aggregated as percentages (booleans per frame).
 RATE_KEYS = ("adds_0.1d", "1cm1deg", "3cm3deg", "5cm5deg", "proj2d_5px")
+#: Per-frame tags of the pose closest to the truth among the initialiser's hypotheses
+#: (``init_best``) and among the refined ones (``refined_best``): the rates a perfect choice
+#: between them would reach.
+BEST_TAGS = ("init_best", "refined_best")
 
 
 @dataclass
@@ -151,8 +158,11 @@ def evaluate_object(
             if T is None:
                 row[tag] = None
             else:
-                errs = pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter, obj.symmetric)
-                row[tag] = {n: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for n, v in errs.items()}
+                row[tag] = _errors(pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter, obj.symmetric))
+        for tag, T, part in (("init_best", est["T_init"], "initializer"), ("refined_best", est["T_est"], "refiner")):
+            hyps = (row.get(part) or {}).get("hypotheses") or []
+            row[tag] = best_hypothesis([T, *(h.get("T_cam_obj") for h in hyps)], fr.T_cam_obj, pts, fr.K, obj.diameter,
+                                       obj.symmetric)
         journal.add(row)
         rows[k] = row
         if k in with_overlay:
@@ -172,6 +182,32 @@ def evaluate_object(
             finish(k, estimate_frame(pipe, frames[k][1], settings.query_masks))
     return [rows[k] for k in range(len(frames))], {"object": obj.name, "seed": seed, "record": str(rec.path),
                                                    "build_s": build_s, "build_timings": dict(rec.meta.timings)}
+
+
+def _errors(errs: dict[str, Any]) -> dict[str, float | bool]:
+    return {n: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for n, v in errs.items()}
+
+
+def best_hypothesis(poses: Sequence[Any], T_gt: np.ndarray, pts: np.ndarray, K: np.ndarray, diameter: float,
+                    symmetric: bool) -> dict[str, Any] | None:
+    """The errors of the pose closest to the truth by ADD(S) among ``poses``.
+
+    Args:
+        poses: (4, 4) poses as arrays or nested lists; None entries are skipped.
+        T_gt, pts, K, diameter, symmetric: as for :func:`~pgpose.eval.metrics.pose_errors`.
+
+    Returns:
+        :func:`~pgpose.eval.metrics.pose_errors` of that pose with ``hypothesis``, its index in
+        ``poses``, or None when every entry is None.
+    """
+    best: dict[str, Any] | None = None
+    for i, T in enumerate(poses):
+        if T is None:
+            continue
+        errs = _errors(pose_errors(np.asarray(T, np.float64), T_gt, pts, K, diameter, symmetric))
+        if best is None or errs["adds"] < best["adds"]:
+            best = {**errs, "hypothesis": i}
+    return best
 
 
 def write_eval_overlay(path: Path, image: np.ndarray, K: np.ndarray, T_gt: np.ndarray, T_est: np.ndarray | None,
@@ -194,7 +230,8 @@ def write_eval_overlay(path: Path, image: np.ndarray, K: np.ndarray, T_gt: np.nd
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Per-object and average rates (%) for the initial and refined poses, mean ± std over seeds."""
+    """Per-object and average rates (%) for the initial and refined poses, mean ± std over seeds;
+    with ADD(S)@0.1d also for the best hypotheses (:data:`BEST_TAGS`) where every row has them."""
     out: dict[str, Any] = {"objects": {}, "average": {}}
     objects = list(dict.fromkeys(r["object"] for r in rows))
     seeds = sorted({r["seed"] for r in rows})
@@ -219,4 +256,12 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         for key in RATE_KEYS:
             per_seed = [float(np.mean([rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, key) for o in objects])) for s in seeds]
             out["average"][f"{tag}/{key}"] = {"mean": float(np.mean(per_seed)), "std": float(np.std(per_seed))}
+    if rows and all(t in r for r in rows for t in BEST_TAGS):  # journals written before these tags lack them
+        for tag in BEST_TAGS:
+            for o in objects:
+                vals = [rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, "adds_0.1d") for s in seeds]
+                out["objects"][o][f"{tag}/adds_0.1d"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))}
+            per_seed = [float(np.mean([rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, "adds_0.1d")
+                                       for o in objects])) for s in seeds]
+            out["average"][f"{tag}/adds_0.1d"] = {"mean": float(np.mean(per_seed)), "std": float(np.std(per_seed))}
     return out

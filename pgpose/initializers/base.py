@@ -30,7 +30,8 @@ class InitResult:
         seconds: wall time of the call.
         status: ``"ok"`` or the reason no pose was found.
         info: extra numbers (correspondence counts, template index, in-plane angle, ...);
-            ``hypotheses``, the ranked hypotheses with their agreement, is also in :meth:`summary`.
+            ``hypotheses``, the ranked hypotheses with their agreement and pose, is also in
+            :meth:`summary`.
         matches: ``((M, 2) crop pixels, (M, 3) object points)`` of the PnP inliers, for refiners
             that keep the pose consistent with them; None for retrieval.
         alternatives: other hypotheses the initialiser considered and ranked lower; the pipeline

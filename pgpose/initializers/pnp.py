@@ -34,7 +34,8 @@ the correspondences can. So the hypotheses (the preferred pose, the other one, a
 by the share of correspondences they reproject within ``rank_threshold_px``
 (:mod:`pgpose.initializers.agreement`); the best is returned, the next ``hypotheses - 1`` go
 along as its ``alternatives`` for the pipeline to refine, and ``info["hypotheses"]`` lists
-every score.
+every score and pose (so an evaluation can tell a ranking that missed a right pose from
+hypotheses that were all wrong).
 """
 
 from __future__ import annotations
@@ -187,7 +188,7 @@ class PnPInitializer:
             The best-ranked hypothesis (the PnP pose with its inlier count and reprojection
             error, the retrieval pose with ``fallback`` set when PnP failed, or a near-symmetric
             turn of either), the next ``hypotheses - 1`` in ``alternatives``, and every
-            hypothesis's agreement in ``info["hypotheses"]``.
+            hypothesis's agreement and pose in ``info["hypotheses"]``.
         """
         t0 = time.perf_counter()
         image, K, mask = check_query(image, K, mask, "initializer 'pnp'")
@@ -283,7 +284,8 @@ class PnPInitializer:
             order, scores = list(range(len(pool))), [None] * len(pool)
         best = pool[order[0]]
         best.alternatives = [pool[i] for i in order[1:self.cfg.hypotheses]]
-        ranking = [{"pose": p.name, "agreement": None if a is None else round(a, 4)} for p, a in zip(pool, scores)]
+        ranking = [{"pose": p.name, "agreement": None if a is None else round(a, 4),
+                    "T_cam_obj": np.round(p.T_cam_obj, 6).tolist()} for p, a in zip(pool, scores)]
         best.info = {**first.info, **best.info, "hypotheses": [ranking[i] for i in order]}
         if corr is not None and len(corr) > 0:
             w = np.ones(len(corr)) if corr.weights is None else np.asarray(corr.weights, np.float64)

@@ -22,6 +22,12 @@ def test_eval_writes_every_report(tiny_object, tiny_overrides, tmp_path, capsys)
         assert (out / name).is_file(), name
     res = json.loads((out / "results.json").read_text())
     assert res["variant"]["components"]["refiner"] == "gs" and len(res["frames"]) >= 2
+    for fr in res["frames"]:  # the closest hypothesis is never farther than the pose the pipeline chose
+        for tag in ("init", "refined"):
+            if fr[tag] is not None:
+                assert fr[f"{tag}_best"]["adds"] <= fr[tag]["adds"] + 1e-12 and fr[f"{tag}_best"]["hypothesis"] >= 0
+    assert "init_best/adds_0.1d" in res["summary"]["average"]
+    assert "best hypothesis" in (out / "results.md").read_text()
     with open(out / "bop.csv") as f:
         head = next(csv.reader(f))
     assert head == ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]

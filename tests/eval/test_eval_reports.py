@@ -98,3 +98,36 @@ def test_journal_resumes_and_skips_a_cut_line(tmp_path) -> None:
 def test_frame_subset() -> None:
     assert frame_subset(5, 0) == [0, 1, 2, 3, 4] and frame_subset(3, 10) == [0, 1, 2]
     assert frame_subset(30, 4) == [0, 10, 19, 29]
+
+
+def test_best_hypothesis_is_the_pose_closest_to_the_truth() -> None:
+    from pgpose.eval.runner import best_hypothesis
+
+    pts = np.random.default_rng(0).uniform(-0.05, 0.05, (200, 3))
+    K = np.array([[500.0, 0, 64], [0, 500.0, 64], [0, 0, 1]])
+    T_gt = np.eye(4)
+    T_gt[:3, 3] = [0.0, 0.0, 0.6]
+    far, near = T_gt.copy(), T_gt.copy()
+    far[2, 3] += 0.05
+    near[2, 3] += 0.002
+    best = best_hypothesis([far, None, near.tolist()], T_gt, pts, K, 0.17, False)
+    assert best["hypothesis"] == 2 and best["adds_0.1d"] and best["adds"] == pytest.approx(0.002)
+    assert best_hypothesis([None, None], T_gt, pts, K, 0.17, False) is None
+
+
+def test_best_hypothesis_rows_where_every_frame_has_them() -> None:
+    rows = [dict(r) for r in ROWS]
+    assert "init_best/adds_0.1d" not in summarize(rows)["average"]  # older journals: no such rows
+    assert "best hypothesis" not in table1_markdown(summarize(rows), "full", 2)
+    for r in rows:
+        r["init_best"] = None if r["init"] is None else {**r["init"], "adds_0.1d": True, "hypothesis": 1}
+        r["refined_best"] = r["refined"] and {**r["refined"], "hypothesis": 0}
+    s = summarize(rows)
+    # every frame with a pose has a right hypothesis: 100 % of the box, the mug's lost frame stays lost
+    assert s["objects"]["box"]["init_best/adds_0.1d"]["mean"] == pytest.approx(100.0)
+    assert s["objects"]["mug"]["init_best/adds_0.1d"]["mean"] == pytest.approx(75.0)
+    assert s["average"]["refined_best/adds_0.1d"] == s["average"]["refined/adds_0.1d"]
+    md = table1_markdown(s, "full", 2)
+    assert "| full init, best hypothesis |" in md and "| full refined, best hypothesis |" in md
+    table = list(csv.DictReader(io.StringIO(rows_csv(rows))))
+    assert table[0]["init_best_hypothesis"] == "1" and table[3]["init_best_adds"] == ""
