@@ -239,12 +239,17 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     def rate(rs: list[dict], tag: str, key: str) -> float:
         return 100.0 * float(np.mean([bool(r[tag] and r[tag][key]) for r in rs])) if rs else float("nan")
 
+    def of(o: str, s: int) -> list[dict]:
+        return [r for r in rows if r["object"] == o and r["seed"] == s]
+
+    def stat(vals: list[float]) -> dict[str, float]:
+        return {"mean": float(np.mean(vals)), "std": float(np.std(vals))}
+
+    rated = [(tag, key) for tag in ("init", "refined") for key in RATE_KEYS]
+    if rows and all(t in r for r in rows for t in BEST_TAGS):  # journals written before these tags lack them
+        rated += [(tag, "adds_0.1d") for tag in BEST_TAGS]
     for o in objects:
-        res: dict[str, Any] = {}
-        for tag in ("init", "refined"):
-            for key in RATE_KEYS:
-                vals = [rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, key) for s in seeds]
-                res[f"{tag}/{key}"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))}
+        res: dict[str, Any] = {f"{tag}/{key}": stat([rate(of(o, s), tag, key) for s in seeds]) for tag, key in rated}
         rs = [r for r in rows if r["object"] == o]
         res["frames"] = len(rs) // max(len(seeds), 1)
         res["failed"] = sum(1 for r in rs if r["status"] != "ok")
@@ -252,16 +257,6 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         for stage in sorted({k for t in tim for k in t}):
             res[f"median_s/{stage}"] = float(np.median([t[stage] for t in tim if stage in t]))
         out["objects"][o] = res
-    for tag in ("init", "refined"):
-        for key in RATE_KEYS:
-            per_seed = [float(np.mean([rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, key) for o in objects])) for s in seeds]
-            out["average"][f"{tag}/{key}"] = {"mean": float(np.mean(per_seed)), "std": float(np.std(per_seed))}
-    if rows and all(t in r for r in rows for t in BEST_TAGS):  # journals written before these tags lack them
-        for tag in BEST_TAGS:
-            for o in objects:
-                vals = [rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, "adds_0.1d") for s in seeds]
-                out["objects"][o][f"{tag}/adds_0.1d"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals))}
-            per_seed = [float(np.mean([rate([r for r in rows if r["object"] == o and r["seed"] == s], tag, "adds_0.1d")
-                                       for o in objects])) for s in seeds]
-            out["average"][f"{tag}/adds_0.1d"] = {"mean": float(np.mean(per_seed)), "std": float(np.std(per_seed))}
+    for tag, key in rated:  # the average is taken per seed over objects, then mean +- std over seeds
+        out["average"][f"{tag}/{key}"] = stat([float(np.mean([rate(of(o, s), tag, key) for o in objects])) for s in seeds])
     return out
