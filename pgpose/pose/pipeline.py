@@ -225,9 +225,7 @@ class PosePipeline:
             info["tried"] = {"flip": i, "relit": round(s, 4), "loss": round(float(r.loss), 6), "kept": ok}
             if ok:
                 r.info = {**ref.info, **r.info, "from": f"{ref.info.get('from', 'init')}+flip{i}"}
-                r.initial_loss = ref.initial_loss
-                r.iterations += ref.iterations
-                r.seconds += ref.seconds
+                _continues(r, ref)
                 best, best_score = r, s
         best.info = {**best.info, "flip_check": info}
         return best, best_score
@@ -256,9 +254,7 @@ class PosePipeline:
                 extra["again"] = True
             again = self.refiner.refine(image, K, mask, ref.T_cam_obj, **extra)
             again.info = {**ref.info, **again.info}
-            again.initial_loss = ref.initial_loss
-            again.iterations += ref.iterations
-            again.seconds += ref.seconds
+            _continues(again, ref)
             ref = again
         if rounds:
             ref.info = {**ref.info, "mask_rounds": rounds}
@@ -320,11 +316,17 @@ class PosePipeline:
         best = results[k]
         if coarse:
             fine = self.refiner.refine(image, K, mask, best.T_cam_obj, part="fine", **self._match_kwargs(cands[k]))
-            fine.initial_loss = best.initial_loss
-            fine.iterations += best.iterations
-            fine.seconds += best.seconds
-            best = fine
+            best = _continues(fine, best)
         best.info = {**best.info, "from": cands[k].name}
         if len(cands) > 1:
             best.info = {**best.info, "hypotheses": scores}
         return best
+
+
+def _continues(later: Any, earlier: Any) -> Any:
+    """``later``, a refinement that started from ``earlier``'s pose, made to report both: the
+    initial loss of ``earlier`` and the steps and seconds of the two together."""
+    later.initial_loss = earlier.initial_loss
+    later.iterations += earlier.iterations
+    later.seconds += earlier.seconds
+    return later
