@@ -1,4 +1,4 @@
-"""Reconstruction benchmark: vanilla 3DGS vs planar GS (default, without coplanarity, face planes).
+"""Reconstruction benchmark: vanilla 3DGS vs planar GS (default, without coplanarity, the paper's local planes).
 
 On synthetic objects whose true mesh is known (``model_eval.ply``), every 8th reference frame is
 held out of the build; on those views we measure masked PSNR, the median absolute depth error
@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import markdown_table, peak_rss_mb, run_json_subprocess, write_results  # noqa: E402
 
-CONFIGS = {"vanilla": "no-planar", "pgs": "full", "pgs-no-coplanarity": "no-coplanarity", "pgs-face-planes": "face-planes"}
+CONFIGS = {"vanilla": "no-planar", "pgs": "full", "pgs-no-coplanarity": "no-coplanarity", "pgs-local-planes": "local-planes"}
 #: The online-stage build stages are not measured here: keep them minimal.
 SKIP_STAGES = ["templates.count=4", "templates.size=32", "corrnet.size=32", "corrnet.width=4", "corrnet.bank_views=4",
                "corrnet.pool_size=4", "corrnet.iterations=1", "corrnet.batch_size=2", "corrnet.val_views=2"]

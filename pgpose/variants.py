@@ -59,22 +59,20 @@ class VariantSpec:
     overrides: tuple[str, ...] = ()
 
 
-#: Overrides of the ``face-planes`` variant: planar GS for planar-dominant objects (see
-#: :mod:`pgpose.representations.pgs`): loose plane detection, each plane laid at the 5 %
-#: quantile of its points along its normal (through the face's carved edges, not its hull
-#: bulge), lambda_plane 1. Wedge median depth error 1.76 -> 1.20 % of the diameter; box and
-#: wedge 35 % below vanilla (README, Reconstruction).
-FACE_PLANES: tuple[str, ...] = (
-    "representation.planes.distance_threshold=0.05",
-    "representation.planes.normal_threshold_deg=25",
-    "representation.planes.merge_angle_deg=15",
-    "representation.planes.offset_quantile=0.05",
-    "representation.assign_distance=0.06",
-    "representation.coplanarity_weight=1.0",
+#: Overrides of the ``local-planes`` variant: planar GS with the paper's tight local plane
+#: thresholds (DESIGN.md section 5), each plane through its inliers' centroid, lambda_plane 0.05
+#: (the defaults before the face planes; README, Reconstruction).
+LOCAL_PLANES: tuple[str, ...] = (
+    "representation.planes.distance_threshold=0.01",
+    "representation.planes.normal_threshold_deg=20",
+    "representation.planes.merge_angle_deg=5",
+    "representation.planes.offset_quantile=none",
+    "representation.assign_distance=0.02",
+    "representation.coplanarity_weight=0.05",
 )
 
 #: The paper's Table 2 rows, plus a row using classical SIFT correspondences and one with the
-#: face planes.
+#: paper's local plane thresholds.
 NAMED: dict[str, VariantSpec] = {
     v.name: v
     for v in [
@@ -92,8 +90,8 @@ NAMED: dict[str, VariantSpec] = {
         VariantSpec("pnp-sift", "PnP with classical SIFT correspondences instead of the learned ones",
                     {"representation": "pgs", "initializer": "pnp", "refiner": "gs"},
                     ("initializer.features=sift",)),
-        VariantSpec("face-planes", "planar GS with planes through the faces' edges (planar-dominant objects)",
-                    {"representation": "pgs", "initializer": "pnp", "refiner": "gs"}, FACE_PLANES),
+        VariantSpec("local-planes", "planar GS with the paper's tight local plane thresholds, planes through centroids",
+                    {"representation": "pgs", "initializer": "pnp", "refiner": "gs"}, LOCAL_PLANES),
     ]
 }
 

@@ -6,9 +6,10 @@ from dataclasses import dataclass
 import pytest
 
 from pgpose import registry, variants
-from pgpose.config import cfg_field
+from pgpose.config import cfg_field, to_dict
 from pgpose.errors import ConfigError, UnknownComponentError
 from pgpose.registry import Registry
+from pgpose.representations.planes import PlaneDetectionConfig
 
 
 @dataclass
@@ -97,13 +98,15 @@ def test_require_subset(fake_registry: Registry) -> None:
         variants.resolve("pgs+magic+gs")
 
 
-def test_face_planes_variant_is_full_with_its_overrides() -> None:
-    """The real registry: ``face-planes`` changes only planar GS's plane settings."""
-    full, faces = variants.resolve("full"), variants.resolve("face-planes")
+def test_local_planes_variant_is_full_with_its_overrides() -> None:
+    """The real registry: ``local-planes`` changes only planar GS's plane settings, to the paper's."""
+    full, faces = variants.resolve("full"), variants.resolve("local-planes")
     assert faces.components == full.components
     rep, rep_full = faces.configs["representation"], full.configs["representation"]
-    assert rep["planes"]["offset_quantile"] == 0.05 and rep_full["planes"]["offset_quantile"] is None
-    assert rep["coplanarity_weight"] == 1.0 and rep["assign_distance"] == 0.06
+    assert rep["planes"]["offset_quantile"] is None and rep_full["planes"]["offset_quantile"] == 0.05
+    assert rep["planes"] == to_dict(PlaneDetectionConfig())  # the detector's own (the paper's) defaults
+    assert rep["coplanarity_weight"] == 0.05 and rep["assign_distance"] == 0.02
+    assert rep_full["coplanarity_weight"] == 1.0 and rep_full["assign_distance"] == 0.06
     changed = {k for k in rep if rep[k] != rep_full[k]}
     assert changed == {"planes", "coplanarity_weight", "assign_distance"}
     assert {k: v for k, v in faces.configs.items() if k != "representation"} == \

@@ -17,12 +17,13 @@ Following the paper (and PGSR where the paper is terse):
 The ``no-coplanarity`` ablation is this component with ``coplanarity_weight=0``: Gaussians are
 still flattened and normal-consistent, but not pulled onto the detected planes.
 
-:data:`pgpose.variants.FACE_PLANES` (the ``face-planes`` variant) is a configuration for planar-dominant
-objects: plane detection loose enough that a face the silhouettes leave bulging (on the visual
-hull, e.g. a slope seen only from above) is one plane, each plane laid at a low quantile of its
-points along its normal, through the face's carved edges, instead of through their centroid
-(``planes.offset_quantile``), and a coplanarity weight strong enough to move the Gaussians there.
-It is not the default: the poses do not gain from it, and on held-out objects lose (README).
+The plane settings (:data:`FACE_PLANE_DETECTION`, ``assign_distance``, ``coplanarity_weight``)
+are looser than the paper's local ones: detection loose enough that a face the silhouettes leave
+bulging (on the visual hull, e.g. a slope seen only from above) is one plane, each plane laid at
+a low quantile of its points along its normal, through the face's carved edges, instead of
+through their centroid (``planes.offset_quantile``), and a coplanarity weight strong enough to
+move the Gaussians there. The paper's tight local thresholds are the ``local-planes`` variant
+(:data:`pgpose.variants.LOCAL_PLANES`); see the README for the measurements behind the choice.
 """
 
 from __future__ import annotations
@@ -45,6 +46,13 @@ from pgpose.representations.render_cloud import render_cloud
 from pgpose.representations.vanilla import VanillaConfig, init_gaussians, train_stage
 from pgpose.representations.views import TrainView, resize_views
 
+#: Plane detection of planar GS: loose thresholds and each plane through its faces' carved edges
+#: (the 5 % quantile of its points along the outward normal; a hull bulges outwards from a face,
+#: never inwards). Wedge median depth error against the paper's local thresholds 1.76 -> 1.20 %
+#: of the diameter in one run of benchmarks/recon.py, 1.84 -> 1.56 % in another (README, Reconstruction).
+FACE_PLANE_DETECTION = PlaneDetectionConfig(distance_threshold=0.05, normal_threshold_deg=25.0, merge_angle_deg=15.0,
+                                            offset_quantile=0.05)
+
 
 @dataclass
 class PGSConfig(VanillaConfig):
@@ -58,15 +66,17 @@ class PGSConfig(VanillaConfig):
     rounds: int = cfg_field(2, "maximum rounds of plane detection + planar optimisation")
     photo_weight: float = cfg_field(1.0, "lambda_photo: weight of the photometric + silhouette loss")
     normal_weight: float = cfg_field(0.02, "lambda_norm: weight of the depth-normal vs Gaussian-normal loss")
-    coplanarity_weight: float = cfg_field(0.05, "lambda_plane: weight of the coplanarity regularisation (0 disables it)")
+    coplanarity_weight: float = cfg_field(1.0, "lambda_plane: weight of the coplanarity regularisation (0 disables it; "
+                                                    "strong enough to move hull-placed faces onto their planes)")
     plane_normal_weight: float = cfg_field(1.0, "weight of the normal-alignment part inside L_plane")
     flatten_weight: float = cfg_field(0.1, "weight of the flatness term mean(min scale)/diameter")
     flatten_scale: float = cfg_field(1e-3, "shortest-axis scale after flattening, as a fraction of the diameter")
-    assign_distance: float = cfg_field(0.02, "Gaussians within this fraction of the diameter of a plane are assigned to it")
+    assign_distance: float = cfg_field(0.06, "Gaussians within this fraction of the diameter of a plane are assigned to it")
     assign_angle_deg: float = cfg_field(30.0, "max angle between a Gaussian's normal and its plane's normal at assignment")
     fuse_views: int = cfg_field(24, "reference views (farthest-point keyframes) rendered for plane detection")
     fuse_voxel: float = cfg_field(0.005, "voxel size of the fused cloud, as a fraction of the diameter")
-    planes: PlaneDetectionConfig = cfg_field(PlaneDetectionConfig(), "plane detection (RANSAC on local neighbourhoods)")
+    planes: PlaneDetectionConfig = cfg_field(FACE_PLANE_DETECTION, "plane detection (RANSAC on local neighbourhoods; "
+                                             "looser than PlaneDetectionConfig's own defaults, see FACE_PLANE_DETECTION)")
     converge_angle_deg: float = cfg_field(2.0, "planes have stopped changing when their mean normal change is below this")
     planar_boundary_band: int = cfg_field(
         1, "planar rounds: pixels left out on each side of every mask's boundary in the photometric and silhouette "
