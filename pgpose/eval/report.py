@@ -53,9 +53,9 @@ def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
     """One CSV line per (frame, seed): errors of the initial and refined poses and timings."""
     buf = io.StringIO()
     fields = ["variant", "object", "seed", "sequence", "frame", "status"]
-    fields += [f"{t}_{k}" for t in ("init", "refined") for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d")]
-    best = [t for t in BEST_TAGS if any(t in r for r in rows)]
-    fields += [f"{t}_{k}" for t in best for k in ("adds", "adds_0.1d", "hypothesis")]
+    errors = [(t, k) for t in ("init", "refined") for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d")]
+    errors += [(t, k) for t in BEST_TAGS if any(t in r for r in rows) for k in ("adds", "adds_0.1d", "hypothesis")]
+    fields += [f"{t}_{k}" for t, k in errors]
     stages = sorted({k for r in rows for k in (r.get("timings") or {})})
     fields += [f"time_{s}" for s in stages]
     scores = sorted({k for r in rows for k in (r.get("quality") or {})})
@@ -64,12 +64,8 @@ def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
     w.writeheader()
     for r in rows:
         line = {k: r[k] for k in fields[:6]}
-        for t in ("init", "refined"):
-            for k in ("adds", "re_deg", "te_cm", "proj2d_px", "adds_0.1d"):
-                line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
-        for t in best:
-            for k in ("adds", "adds_0.1d", "hypothesis"):
-                line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
+        for t, k in errors:
+            line[f"{t}_{k}"] = r[t][k] if r.get(t) else ""
         for s in stages:
             line[f"time_{s}"] = (r.get("timings") or {}).get(s, "")
         for q in scores:
