@@ -4,10 +4,19 @@ On synthetic objects whose true mesh is known (``model_eval.ply``), every 8th re
 held out of the build; on those views we measure masked PSNR, the median absolute depth error
 (planar depth vs the ray-cast mesh, % of the diameter), the median signed depth error (the bias:
 positive where the rendered surface lies behind the true one) and the mean normal angular error, plus
-the Chamfer distance of the record's ``points.ply`` to the mesh surface (% of the diameter), the
+the Chamfer distance of the record's ``points.ply`` to the mesh surface (% of the diameter) with its
+two halves (accuracy: the points' mean distance to the mesh; completeness: the mesh samples' mean
+distance to the points, which counts faces no reference view saw, such as an object's underside), the
 build time and the peak RSS of the build process (each build runs in its own subprocess).
 
     .venv/bin/python benchmarks/recon.py --objects 3 --profile default
+    .venv/bin/python benchmarks/recon.py --objects 2 --shapes box,wedge --frames-ref 48 --seeds 3 --configs vanilla,pgs
+
+With ``--seeds N`` every seed gets its own synthetic objects and builds; the table then gives each
+object over the seeds, each seed's mean and the mean ± std over the seeds (the ratio to vanilla
+taken per seed). Every (seed, object, config) result is kept in ``OUT/runs/``, so an interrupted
+run started again continues where it stopped (a result is reused only for the same data, variant,
+profile, seed, evaluation size and overrides).
 """
 
 from __future__ import annotations
@@ -107,11 +116,92 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
         "depth_bias_pct": float(np.median(np.concatenate(depth_err)) / d * 100),
         "normal_err_deg": float(np.mean(np.concatenate(normal_err))),
         "chamfer_pct": float(chamfer(pts, samples) / d * 100),
+        "accuracy_pct": float(chamfer(pts, samples, symmetric=False) / d * 100),
+        "completeness_pct": float(chamfer(samples, pts, symmetric=False) / d * 100),
         "points": int(len(pts)),
         "gaussians": int(g.num),
         "build_s": build_s,
         "peak_rss_mb": peak_rss_mb(),
     }
+
+
+COLUMNS = ["psnr_db", "depth_err_pct", "depth_bias_pct", "normal_err_deg", "chamfer_pct", "accuracy_pct",
+           "completeness_pct", "build_s", "peak_rss_mb"]
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and (population) standard deviation; std 0 for a single value."""
+    v = np.asarray(values, np.float64)
+    return float(v.mean()), float(v.std()) if len(v) > 1 else 0.0
+
+
+def summarise(rows: list[dict], configs: list[str]) -> list[dict]:
+    """Table rows of the benchmark: each object and config over the seeds, then per-seed means and their mean.
+
+    Args:
+        rows: one dict per (seed, object, config) with ``seed``, ``object``, ``config`` and the
+            :data:`COLUMNS`.
+        configs: the configs in table order (``vanilla`` among them for the ratio column).
+
+    Returns:
+        Dicts with ``object`` (an object name, ``mean seed S`` or ``mean``), ``config``, ``n`` (the
+        number of seeds the row is over) and for each column ``(mean, std)`` over the seeds (std 0
+        with one seed), plus ``vs_vanilla``:
+        ``(mean, std)`` of the config's median depth error over vanilla's, the ratio taken per
+        seed on the objects' means (NaN without vanilla rows).
+    """
+    seeds = sorted({r["seed"] for r in rows})
+    objects = list(dict.fromkeys(r["object"] for r in rows))
+
+    def per_seed_mean(seed: int, config: str, col: str) -> float | None:
+        vals = [r[col] for r in rows if r["seed"] == seed and r["config"] == config]
+        return float(np.mean(vals)) if vals else None
+
+    out = []
+    for o in objects:
+        for name in configs:
+            rs = [r for r in rows if r["object"] == o and r["config"] == name]
+            if not rs:
+                continue
+            van = {r["seed"]: r["depth_err_pct"] for r in rows if r["object"] == o and r["config"] == "vanilla"}
+            ratios = [r["depth_err_pct"] / van[r["seed"]] for r in rs if r["seed"] in van]
+            out.append({"object": o, "config": name, "n": len(rs), **{c: _mean_std([r[c] for r in rs]) for c in COLUMNS},
+                        "vs_vanilla": _mean_std(ratios) if ratios else (float("nan"), 0.0)})
+    groups = [(f"mean seed {s}", [s]) for s in seeds] if len(seeds) > 1 else []
+    for label, sel in [*groups, ("mean", seeds)]:
+        for name in configs:
+            per = {c: [m for s in sel if (m := per_seed_mean(s, name, c)) is not None] for c in COLUMNS}
+            if not per["depth_err_pct"]:
+                continue
+            ratios = [per_seed_mean(s, name, "depth_err_pct") / v for s in sel
+                      if (v := per_seed_mean(s, "vanilla", "depth_err_pct")) and per_seed_mean(s, name, "depth_err_pct") is not None]
+            out.append({"object": label, "config": name, "n": len(per["depth_err_pct"]),
+                        **{c: _mean_std(per[c]) for c in COLUMNS},
+                        "vs_vanilla": _mean_std(ratios) if ratios else (float("nan"), 0.0)})
+    return out
+
+
+def _fmt(ms: tuple[float, float], spread: bool, suffix: str = "") -> str:
+    m, s = ms
+    return f"{m:.3g}{suffix} ± {s:.2g}{suffix}" if spread else f"{m:.3g}{suffix}"
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _generated(data: Path, objects: int, seed: int, frames_ref: int, size: int, shapes: str) -> Path:
+    """The synthetic dataset of one seed under ``data``, generated unless a complete one is there."""
+    from pgpose.data.synth import generate
+
+    stamp = json.dumps({"objects": objects, "seed": seed, "frames_ref": frames_ref, "size": size, "shapes": shapes})
+    done = data / ".complete"
+    if not (done.exists() and done.read_text() == stamp):
+        generate(data, objects, seed, frames_ref, 4, size, shapes=shapes.split(",")[:objects], progress=True)
+        _write_atomic(done, stamp)
+    return data
 
 
 def main() -> None:
@@ -121,10 +211,13 @@ def main() -> None:
     ap.add_argument("--frames-ref", type=int, default=60)
     ap.add_argument("--size", type=int, default=256, help="crop size of the synthetic data")
     ap.add_argument("--profile", default="default")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the synthetic data and the builds (the first of --seeds)")
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="repeat with seeds SEED..SEED+N-1, each on its own synthetic data; the table gives mean ± std "
+                         "over the seeds and each seed's mean")
     ap.add_argument("--eval-size", type=int, default=128)
     ap.add_argument("--configs", default=",".join(CONFIGS), help="subset of " + ",".join(CONFIGS))
-    ap.add_argument("--data", type=Path, default=None, help="existing synthetic dataset root (else generated)")
+    ap.add_argument("--data", type=Path, default=None, help="existing synthetic dataset root (else generated per seed)")
     ap.add_argument("--out", type=Path, default=Path("runs/bench-recon"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override applied to every build (repeatable), e.g. representation.normal_weight=0.1")
@@ -138,38 +231,52 @@ def main() -> None:
     from rich.table import Table
 
     from pgpose.data.onepose import find_objects
-    from pgpose.data.synth import generate
 
-    data = a.data
-    if data is None:
-        data = a.out / "data"
-        generate(data, a.objects, a.seed, a.frames_ref, 4, a.size, shapes=a.shapes.split(",")[: a.objects], progress=True)
+    configs = a.configs.split(",")
+    unknown = [c for c in configs if c not in CONFIGS]
+    if unknown:
+        ap.error(f"unknown config(s) {', '.join(unknown)}; known: {', '.join(CONFIGS)}")
+    if a.seeds < 1:
+        ap.error(f"--seeds must be >= 1, got {a.seeds}")
+    seeds = list(range(a.seed, a.seed + a.seeds))
+    done_dir = a.out / "runs"  # one JSON per (seed, object, config): an interrupted run resumes from them
+    done_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     console = Console()
-    for obj_dir in find_objects(data)[: a.objects]:
-        for name in a.configs.split(","):
-            console.print(f"building {obj_dir.name} with {name} ...")
-            r = run_json_subprocess([__file__, "--one", str(obj_dir), CONFIGS[name], "--profile", a.profile,
-                                     "--seed", str(a.seed), "--eval-size", str(a.eval_size),
-                                     *(f"--set={ov}" for ov in a.set)])
-            rows.append({"config": name, **r})
-    cols = ["psnr_db", "depth_err_pct", "depth_bias_pct", "normal_err_deg", "chamfer_pct", "build_s", "peak_rss_mb"]
-    table = Table(title=f"reconstruction ({a.profile} profile, {a.frames_ref} reference frames, held out every {HOLDOUT_EVERY}th)")
-    for c in ["object", "config", *cols, "vs vanilla (depth err)"]:
+    if not console.is_terminal:  # a log file: the whole table rather than 80 squeezed columns
+        console.width = 220
+    for seed in seeds:
+        data = a.data or _generated(a.out / f"data-seed{seed}", a.objects, seed, a.frames_ref, a.size, a.shapes)
+        for obj_dir in find_objects(data)[: a.objects]:
+            for name in configs:
+                key = {"data": str(Path(data).resolve()), "object": obj_dir.name, "variant": CONFIGS[name],
+                       "profile": a.profile, "seed": seed, "eval_size": a.eval_size, "set": a.set}
+                path = done_dir / f"seed{seed}-{obj_dir.name}-{name}.json"
+                saved = json.loads(path.read_text()) if path.exists() else None
+                if saved is not None and saved.get("key") == key:
+                    console.print(f"seed {seed}: {obj_dir.name} with {name}: done before ({path})")
+                    r = saved["result"]
+                else:
+                    console.print(f"seed {seed}: building {obj_dir.name} with {name} ...")
+                    r = run_json_subprocess([__file__, "--one", str(obj_dir), CONFIGS[name], "--profile", a.profile,
+                                             "--seed", str(seed), "--eval-size", str(a.eval_size),
+                                             *(f"--set={ov}" for ov in a.set)])
+                    _write_atomic(path, json.dumps({"key": key, "result": r}, indent=2))
+                rows.append({"seed": seed, "config": name, **r})
+    spread = len(seeds) > 1
+    title = (f"reconstruction ({a.profile} profile, {a.frames_ref} reference frames, held out every {HOLDOUT_EVERY}th, "
+             f"seed{'s' if spread else ''} {', '.join(map(str, seeds))}{'; mean ± std over the seeds' if spread else ''})")
+    table = Table(title=title)
+    header = ["object", "config", *COLUMNS, "vs vanilla (depth err)"]
+    for c in header:
         table.add_column(c)
     md_rows = []
-    objs = list(dict.fromkeys(r["object"] for r in rows))
-    for o in [*objs, "mean"]:
-        sel = [r for r in rows if r["object"] == o] if o != "mean" else None
-        for name in a.configs.split(","):
-            rs = [r for r in (sel if sel is not None else rows) if r["config"] == name]
-            vals = [float(np.mean([r[c] for r in rs])) for c in cols]
-            van = [r for r in (sel if sel is not None else rows) if r["config"] == "vanilla"]
-            ratio = vals[1] / np.mean([r["depth_err_pct"] for r in van]) if van else float("nan")
-            table.add_row(o, name, *(f"{v:.3g}" for v in vals), f"{ratio:.2f}x")
-            md_rows.append([o, name, *vals, ratio])
+    for s in summarise(rows, configs):
+        cells = [_fmt(s[c], s["n"] > 1) for c in COLUMNS] + [_fmt(s["vs_vanilla"], s["n"] > 1, "x")]
+        table.add_row(s["object"], s["config"], *cells)
+        md_rows.append([s["object"], s["config"], *cells])
     console.print(table)
-    write_results(a.out, "recon", rows, markdown_table(["object", "config", *cols, "depth err vs vanilla"], md_rows))
+    write_results(a.out, "recon", rows, markdown_table(header, md_rows))
     console.print(f"results in {a.out}/recon.{{json,csv,md}}")
 
 

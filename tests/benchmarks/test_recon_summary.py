@@ -1,0 +1,53 @@
+"""The reconstruction benchmark's summary over seeds (``benchmarks/recon.py``)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import pytest
+
+_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "recon.py"
+
+
+@pytest.fixture(scope="module")
+def recon():
+    spec = importlib.util.spec_from_file_location("bench_recon", _PATH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _row(recon, seed: int, obj: str, config: str, depth: float) -> dict:
+    return {"seed": seed, "object": obj, "config": config, **{c: 1.0 for c in recon.COLUMNS}, "depth_err_pct": depth}
+
+
+def test_one_seed_gives_object_rows_and_the_mean(recon):
+    rows = [_row(recon, 0, "box", "vanilla", 2.0), _row(recon, 0, "box", "pgs", 1.0),
+            _row(recon, 0, "wedge", "vanilla", 2.0), _row(recon, 0, "wedge", "pgs", 2.0)]
+    out = recon.summarise(rows, ["vanilla", "pgs"])
+    assert [(s["object"], s["config"]) for s in out] == [("box", "vanilla"), ("box", "pgs"), ("wedge", "vanilla"),
+                                                          ("wedge", "pgs"), ("mean", "vanilla"), ("mean", "pgs")]
+    mean_pgs = out[-1]
+    assert mean_pgs["depth_err_pct"] == (1.5, 0.0)
+    assert mean_pgs["vs_vanilla"] == (0.75, 0.0)
+    assert out[1]["vs_vanilla"] == (0.5, 0.0)
+
+
+def test_seeds_give_per_seed_means_and_a_spread_of_the_ratio(recon):
+    rows = [_row(recon, 0, "box", "vanilla", 2.0), _row(recon, 0, "box", "pgs", 1.0),
+            _row(recon, 1, "box", "vanilla", 4.0), _row(recon, 1, "box", "pgs", 3.0)]
+    out = {(s["object"], s["config"]): s for s in recon.summarise(rows, ["vanilla", "pgs"])}
+    assert set(out) == {("box", "vanilla"), ("box", "pgs"), ("mean seed 0", "vanilla"), ("mean seed 0", "pgs"),
+                        ("mean seed 1", "vanilla"), ("mean seed 1", "pgs"), ("mean", "vanilla"), ("mean", "pgs")}
+    assert out[("mean seed 1", "pgs")]["vs_vanilla"] == (0.75, 0.0)
+    assert out[("mean seed 1", "pgs")]["n"] == 1 and out[("mean", "pgs")]["n"] == out[("box", "pgs")]["n"] == 2
+    m, s = out[("mean", "pgs")]["vs_vanilla"]  # the ratio per seed (0.5, 0.75), not of the pooled means (4/6)
+    assert m == pytest.approx(0.625) and s == pytest.approx(0.125)
+    assert out[("mean", "pgs")]["depth_err_pct"] == (2.0, 1.0)
+
+
+def test_without_vanilla_the_ratio_is_nan(recon):
+    out = recon.summarise([_row(recon, 0, "box", "pgs", 1.0)], ["pgs"])
+    assert all(math.isnan(s["vs_vanilla"][0]) for s in out)
