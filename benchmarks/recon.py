@@ -16,7 +16,8 @@ With ``--seeds N`` every seed gets its own synthetic objects and builds; the tab
 object over the seeds, each seed's mean and the mean ± std over the seeds (the ratio to vanilla
 taken per seed). Every (seed, object, config) result is kept in ``OUT/runs/``, so an interrupted
 run started again continues where it stopped (a result is reused only for the same data, variant,
-profile, seed, evaluation size and overrides).
+profile, seed, evaluation size, overrides and source code: any change to ``pgpose/`` or this script
+builds again). With ``--data`` the seeds vary the builds only.
 """
 
 from __future__ import annotations
@@ -192,11 +193,27 @@ def _write_atomic(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
-def _generated(data: Path, objects: int, seed: int, frames_ref: int, size: int, shapes: str) -> Path:
+def source_fingerprint() -> str:
+    """A hash of the package's Python sources and this script: a saved result or dataset is reused
+    only by the code that made it."""
+    import hashlib
+
+    import pgpose
+
+    h = hashlib.sha256()
+    root = Path(pgpose.__file__).resolve().parent
+    for f in [*sorted(root.rglob("*.py")), Path(__file__).resolve()]:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _generated(data: Path, objects: int, seed: int, frames_ref: int, size: int, shapes: str, code: str) -> Path:
     """The synthetic dataset of one seed under ``data``, generated unless a complete one is there."""
     from pgpose.data.synth import generate
 
-    stamp = json.dumps({"objects": objects, "seed": seed, "frames_ref": frames_ref, "size": size, "shapes": shapes})
+    stamp = json.dumps({"objects": objects, "seed": seed, "frames_ref": frames_ref, "size": size, "shapes": shapes,
+                        "code": code})
     done = data / ".complete"
     if not (done.exists() and done.read_text() == stamp):
         generate(data, objects, seed, frames_ref, 4, size, shapes=shapes.split(",")[:objects], progress=True)
@@ -241,16 +258,17 @@ def main() -> None:
     seeds = list(range(a.seed, a.seed + a.seeds))
     done_dir = a.out / "runs"  # one JSON per (seed, object, config): an interrupted run resumes from them
     done_dir.mkdir(parents=True, exist_ok=True)
+    code = source_fingerprint()
     rows = []
     console = Console()
     if not console.is_terminal:  # a log file: the whole table rather than 80 squeezed columns
         console.width = 220
     for seed in seeds:
-        data = a.data or _generated(a.out / f"data-seed{seed}", a.objects, seed, a.frames_ref, a.size, a.shapes)
+        data = a.data or _generated(a.out / f"data-seed{seed}", a.objects, seed, a.frames_ref, a.size, a.shapes, code)
         for obj_dir in find_objects(data)[: a.objects]:
             for name in configs:
                 key = {"data": str(Path(data).resolve()), "object": obj_dir.name, "variant": CONFIGS[name],
-                       "profile": a.profile, "seed": seed, "eval_size": a.eval_size, "set": a.set}
+                       "profile": a.profile, "seed": seed, "eval_size": a.eval_size, "set": a.set, "code": code}
                 path = done_dir / f"seed{seed}-{obj_dir.name}-{name}.json"
                 saved = json.loads(path.read_text()) if path.exists() else None
                 if saved is not None and saved.get("key") == key:

@@ -51,3 +51,8 @@ def test_seeds_give_per_seed_means_and_a_spread_of_the_ratio(recon):
 def test_without_vanilla_the_ratio_is_nan(recon):
     out = recon.summarise([_row(recon, 0, "box", "pgs", 1.0)], ["pgs"])
     assert all(math.isnan(s["vs_vanilla"][0]) for s in out)
+
+
+def test_source_fingerprint_is_stable_hex(recon):
+    a, b = recon.source_fingerprint(), recon.source_fingerprint()
+    assert a == b and len(a) == 16 and int(a, 16) >= 0
