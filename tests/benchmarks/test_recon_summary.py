@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,11 @@ _PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "recon.py"
 def recon():
     spec = importlib.util.spec_from_file_location("bench_recon", _PATH)
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    path = list(sys.path)
+    try:
+        spec.loader.exec_module(mod)  # the script puts benchmarks/ on sys.path for its helpers
+    finally:
+        sys.path[:] = path
     return mod
 
 
