@@ -169,15 +169,16 @@ def summarise(rows: list[dict], configs: list[str]) -> list[dict]:
             out.append({"object": o, "config": name, "n": len(rs), **{c: _mean_std([r[c] for r in rs]) for c in COLUMNS},
                         "vs_vanilla": _mean_std(ratios) if ratios else (float("nan"), 0.0)})
     groups = [(f"mean seed {s}", [s]) for s in seeds] if len(seeds) > 1 else []
+    means = {(s, name, c): per_seed_mean(s, name, c) for s in seeds for name in {*configs, "vanilla"} for c in COLUMNS}
     for label, sel in [*groups, ("mean", seeds)]:
         for name in configs:
-            per = {c: [m for s in sel if (m := per_seed_mean(s, name, c)) is not None] for c in COLUMNS}
-            if not per["depth_err_pct"]:
+            run = [s for s in sel if means[s, name, "depth_err_pct"] is not None]
+            if not run:
                 continue
-            ratios = [per_seed_mean(s, name, "depth_err_pct") / v for s in sel
-                      if (v := per_seed_mean(s, "vanilla", "depth_err_pct")) and per_seed_mean(s, name, "depth_err_pct") is not None]
-            out.append({"object": label, "config": name, "n": len(per["depth_err_pct"]),
-                        **{c: _mean_std(per[c]) for c in COLUMNS},
+            ratios = [means[s, name, "depth_err_pct"] / means[s, "vanilla", "depth_err_pct"] for s in run
+                      if means[s, "vanilla", "depth_err_pct"]]
+            out.append({"object": label, "config": name, "n": len(run),
+                        **{c: _mean_std([means[s, name, c] for s in run]) for c in COLUMNS},
                         "vs_vanilla": _mean_std(ratios) if ratios else (float("nan"), 0.0)})
     return out
 
@@ -185,12 +186,6 @@ def summarise(rows: list[dict], configs: list[str]) -> list[dict]:
 def _fmt(ms: tuple[float, float], spread: bool, suffix: str = "") -> str:
     m, s = ms
     return f"{m:.3g}{suffix} ± {s:.2g}{suffix}" if spread else f"{m:.3g}{suffix}"
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def source_fingerprint() -> str:
@@ -211,13 +206,14 @@ def source_fingerprint() -> str:
 def _generated(data: Path, objects: int, seed: int, frames_ref: int, size: int, shapes: str, code: str) -> Path:
     """The synthetic dataset of one seed under ``data``, generated unless a complete one is there."""
     from pgpose.data.synth import generate
+    from pgpose.record.atomic import atomic_write_text
 
     stamp = json.dumps({"objects": objects, "seed": seed, "frames_ref": frames_ref, "size": size, "shapes": shapes,
                         "code": code})
     done = data / ".complete"
     if not (done.exists() and done.read_text() == stamp):
         generate(data, objects, seed, frames_ref, 4, size, shapes=shapes.split(",")[:objects], progress=True)
-        _write_atomic(done, stamp)
+        atomic_write_text(done, stamp)
     return data
 
 
@@ -248,6 +244,7 @@ def main() -> None:
     from rich.table import Table
 
     from pgpose.data.onepose import find_objects
+    from pgpose.record.atomic import atomic_write_text
 
     configs = a.configs.split(",")
     unknown = [c for c in configs if c not in CONFIGS]
@@ -279,7 +276,7 @@ def main() -> None:
                     r = run_json_subprocess([__file__, "--one", str(obj_dir), CONFIGS[name], "--profile", a.profile,
                                              "--seed", str(seed), "--eval-size", str(a.eval_size),
                                              *(f"--set={ov}" for ov in a.set)])
-                    _write_atomic(path, json.dumps({"key": key, "result": r}, indent=2))
+                    atomic_write_text(path, json.dumps({"key": key, "result": r}, indent=2))
                 rows.append({"seed": seed, "config": name, **r})
     spread = len(seeds) > 1
     title = (f"reconstruction ({a.profile} profile, {a.frames_ref} reference frames, held out every {HOLDOUT_EVERY}th, "

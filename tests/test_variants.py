@@ -100,14 +100,14 @@ def test_require_subset(fake_registry: Registry) -> None:
 
 def test_local_planes_variant_is_full_with_its_overrides() -> None:
     """The real registry: ``local-planes`` changes only planar GS's plane settings, to the paper's."""
-    full, faces = variants.resolve("full"), variants.resolve("local-planes")
-    assert faces.components == full.components
-    rep, rep_full = faces.configs["representation"], full.configs["representation"]
+    full, local = variants.resolve("full"), variants.resolve("local-planes")
+    assert local.components == full.components
+    rep, rep_full = local.configs["representation"], full.configs["representation"]
     assert rep["planes"]["offset_quantile"] is None and rep_full["planes"]["offset_quantile"] == 0.05
     assert rep["planes"] == to_dict(PlaneDetectionConfig())  # the detector's own (the paper's) defaults
     assert rep["coplanarity_weight"] == 0.05 and rep["assign_distance"] == 0.02
     assert rep_full["coplanarity_weight"] == 1.0 and rep_full["assign_distance"] == 0.06
     changed = {k for k in rep if rep[k] != rep_full[k]}
     assert changed == {"planes", "coplanarity_weight", "assign_distance"}
-    assert {k: v for k, v in faces.configs.items() if k != "representation"} == \
+    assert {k: v for k, v in local.configs.items() if k != "representation"} == \
         {k: v for k, v in full.configs.items() if k != "representation"}
