@@ -17,7 +17,9 @@ object over the seeds, each seed's mean and the mean ± std over the seeds (the 
 taken per seed). Every (seed, object, config) result is kept in ``OUT/runs/``, so an interrupted
 run started again continues where it stopped (a result is reused only for the same data, variant,
 profile, seed, evaluation size, overrides and source code: any change to ``pgpose/`` or this script
-builds again). With ``--data`` the seeds vary the builds only.
+builds again). With ``--data`` the seeds vary the builds only. ``OUT/figures/`` holds one picture
+per (seed, object, config): held-out views beside their renders and the signed planar-depth error,
+to see where on the object the error lies.
 """
 
 from __future__ import annotations
@@ -61,7 +63,34 @@ def ground_truth(mesh, K: np.ndarray, T: np.ndarray, w: int, h: int) -> tuple[np
     return depth.reshape(h, w), normal.reshape(h, w, 3)
 
 
-def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size: int, overrides: list[str] = ()) -> dict:
+#: Signed depth error (% of the diameter) at full colour in the figures.
+FIGURE_LIMIT_PCT = 3.0
+#: Held-out views shown per figure.
+FIGURE_VIEWS = 6
+
+
+def depth_figure(rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], title: str) -> np.ndarray:
+    """One row per held-out view: reference image, render, signed planar-depth error (% of the diameter).
+
+    Args:
+        rows: ``(reference RGB, rendered RGB, signed error, valid mask)`` per view, (H, W[, 3]).
+        title: the first row's label (object and config).
+    """
+    from pgpose.viz import colorize_signed, image_grid
+
+    grid = []
+    for i, (ref, rgb, err, valid) in enumerate(rows):
+        e = err[valid]
+        stats = f"median |e| {np.median(np.abs(e)):.2f} %, bias {np.median(e):+.2f} %" if e.size else "no valid pixel"
+        label = f"{title}: " if i == 0 else ""
+        grid.append((f"{label}view {i}: {stats}", [ref, rgb, colorize_signed(err, valid, FIGURE_LIMIT_PCT)]))
+    grid.append((f"red: behind the true surface, blue: in front, full at {FIGURE_LIMIT_PCT:g} % of diameter", []))
+    tile, label_h = 192, 22
+    return image_grid(grid, tile=tile, label_h=label_h)[: len(rows) * (tile + label_h) + label_h]  # legend: its label only
+
+
+def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size: int, overrides: list[str] = (),
+                 figure: str | None = None) -> dict:
     import torch
     import trimesh
 
@@ -87,6 +116,7 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
     mesh = trimesh.load(obj.model_path, force="mesh")
     d = obj.diameter
     psnr, depth_err, normal_err = [], [], []  # depth_err: signed, rendered - true
+    fig_rows = []
     for f in held:
         img = f.image()
         h, w = img.shape[:2]
@@ -105,10 +135,16 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
         valid = (gt_d > 0) & (o["alpha"].numpy() > 0.5) & ref_mask
         pd = o["plane_depth"].numpy().astype(np.float64)
         depth_err.append((pd - gt_d)[valid])
+        if figure and len(fig_rows) < FIGURE_VIEWS:
+            fig_rows.append((ref_img, rgb.clip(0, 1), (pd - gt_d) / d * 100, valid))
         rn = o["normal"].numpy().astype(np.float64)
         rn /= np.linalg.norm(rn, axis=-1, keepdims=True).clip(1e-12)
         cos = np.clip((rn * gt_n).sum(-1), -1, 1)[valid]
         normal_err.append(np.degrees(np.arccos(cos)))
+    if figure:
+        from pgpose.viz import write_png
+
+        write_png(figure, depth_figure(fig_rows, f"{obj.name}, {variant}"))
     samples, _ = trimesh.sample.sample_surface(mesh, 20000, seed=seed)
     return {
         "object": obj.name,
@@ -235,9 +271,10 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override applied to every build (repeatable), e.g. representation.normal_weight=0.1")
     ap.add_argument("--one", nargs=2, metavar=("OBJ_DIR", "VARIANT"), help=argparse.SUPPRESS)
+    ap.add_argument("--figure", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(evaluate_one(a.one[0], a.one[1], a.profile, a.seed, a.eval_size, a.set)))
+        print(json.dumps(evaluate_one(a.one[0], a.one[1], a.profile, a.seed, a.eval_size, a.set, a.figure)))
         return
 
     from rich.console import Console
@@ -275,6 +312,7 @@ def main() -> None:
                     console.print(f"seed {seed}: building {obj_dir.name} with {name} ...")
                     r = run_json_subprocess([__file__, "--one", str(obj_dir), CONFIGS[name], "--profile", a.profile,
                                              "--seed", str(seed), "--eval-size", str(a.eval_size),
+                                             "--figure", str(a.out / "figures" / f"seed{seed}-{obj_dir.name}-{name}.png"),
                                              *(f"--set={ov}" for ov in a.set)])
                     atomic_write_text(path, json.dumps({"key": key, "result": r}, indent=2))
                 rows.append({"seed": seed, "config": name, **r})

@@ -32,6 +32,32 @@ def colorize_depth(depth: np.ndarray, mask: np.ndarray | None = None, lo: float 
     return out
 
 
+def colorize_signed(values: np.ndarray, mask: np.ndarray | None = None, limit: float = 1.0) -> np.ndarray:
+    """A signed map (e.g. depth error) in a diverging colour map: blue below 0, white at 0, red above.
+
+    Args:
+        values: (H, W) signed values.
+        mask: (H, W) bool valid pixels (finite values when None); black elsewhere.
+        limit: magnitude shown at full colour (larger values saturate).
+
+    Returns:
+        (H, W, 3) uint8 RGB.
+
+    Raises:
+        ValueError: ``limit`` is not positive.
+    """
+    if not limit > 0:
+        raise ValueError(f"colorize_signed: limit must be > 0, got {limit}")
+    v = np.asarray(values, dtype=np.float64)
+    m = np.isfinite(v) if mask is None else np.asarray(mask, bool) & np.isfinite(v)
+    t = np.clip(np.where(m, v, 0.0) / limit, -1.0, 1.0)[..., None]
+    white, red, blue = np.array([255.0, 255.0, 255.0]), np.array([200.0, 30.0, 30.0]), np.array([30.0, 60.0, 200.0])
+    rgb = np.where(t >= 0, white + t * (red - white), white - t * (blue - white))
+    out = np.zeros((*v.shape, 3), np.uint8)
+    out[m] = rgb[m].round().astype(np.uint8)
+    return out
+
+
 def normals_to_rgb(normal: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Camera-frame unit normals as RGB (``(n + 1) / 2``, the usual convention), black outside ``mask``.
 

@@ -1,4 +1,4 @@
-"""The reconstruction benchmark's summary over seeds (``benchmarks/recon.py``)."""
+"""The reconstruction benchmark's summary over seeds and its depth-error figure (``benchmarks/recon.py``)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 _PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "recon.py"
@@ -61,3 +62,15 @@ def test_without_vanilla_the_ratio_is_nan(recon):
 def test_source_fingerprint_is_stable_hex(recon):
     a, b = recon.source_fingerprint(), recon.source_fingerprint()
     assert a == b and len(a) == 16 and int(a, 16) >= 0
+
+
+def test_depth_figure_has_a_row_per_view_and_a_legend(recon):
+    ref = np.full((32, 32, 3), 0.5)
+    err = np.zeros((32, 32))
+    err[:, 16:] = 2.0
+    valid = np.ones((32, 32), bool)
+    valid[:4] = False
+    fig = recon.depth_figure([(ref, ref, err, valid), (ref, ref, -err, valid)], "box, full")
+    assert fig.dtype == np.uint8 and fig.ndim == 3
+    assert fig.shape[1] == 3 * 192  # reference, render, error
+    assert fig.shape[0] == 2 * (192 + 22) + 22  # two views and the legend's line
