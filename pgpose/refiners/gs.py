@@ -9,7 +9,9 @@ The loss (weights in :class:`GSRefinerConfig`) sums
 
 * a silhouette term (squared difference of the rendered alpha and the query mask; opacity
   rendered outside the mask weighs ``silhouette_outside_weight`` of mask left uncovered, since
-  an occluder can hide part of the object from the mask but never adds to it),
+  an occluder can hide part of the object from the mask but never adds to it; that asymmetry
+  also moves a blurred border outwards, a slim object towards the camera, which
+  ``silhouette_band_px`` removes at a cost under occlusion),
 * a geometric term (chamfer distance of the rendered silhouette edges to the query mask's edges,
   from a distance transform: it pulls from afar where the silhouettes do not overlap),
 * a keypoint term, when the initialiser hands over its PnP inliers (``matches``): their robust
@@ -49,6 +51,7 @@ from pgpose.refiners.losses import (
     blur,
     edge_distance_map,
     edge_loss,
+    outside_weights,
     relit_photometric_loss,
     reprojection_loss,
     silhouette_loss,
@@ -82,6 +85,11 @@ class GSRefinerConfig:
                                                        "object, never add it; 1.0: symmetric, 76.7 % refined ADD(S) "
                                                        "on the default-profile ablation records, 0.5: 77.5, 0.25: "
                                                        "80.0, 0.1: 79.2)")
+    silhouette_band_px: float = cfg_field(0.0, "rendered opacity within this many pixels outside the query mask weighs "
+                                               "1 in the silhouette term, not silhouette_outside_weight: the border stays "
+                                               "symmetric, so the fit is not biased towards a nearer object (2: the median "
+                                               "ADD-S of correct poses halves on the ablation records, but refined ADD(S) "
+                                               "falls 86.7 -> 83.3 %, occluded and eroded masks lose; 0: no band)")
     edge_weight: float = cfg_field(5.0, "weight of the geometric term (edge chamfer, fraction of the crop side)")
     keypoint_weight: float = cfg_field(0.0, "weight of the keypoint term (robust reprojection error of the PnP inliers, "
                                             "fraction of the crop side); 0: matches ignored (20 was neutral on the benchmark)")
@@ -112,6 +120,8 @@ class GSRefinerConfig:
                               f"{self.again_iterations} need the same, non-zero length")
         if not self.silhouette_outside_weight > 0:
             raise ConfigError(f"refiner 'gs': silhouette_outside_weight must be > 0, got {self.silhouette_outside_weight}")
+        if self.silhouette_band_px < 0:
+            raise ConfigError(f"refiner 'gs': silhouette_band_px must be >= 0, got {self.silhouette_band_px}")
         if self.keypoint_weight < 0:
             raise ConfigError(f"refiner 'gs': keypoint_weight must be >= 0, got {self.keypoint_weight}")
         if self.photometric not in PHOTOMETRIC_MODELS:
@@ -149,10 +159,10 @@ class GSRefiner:
         return self._g.render(K, T, size, self.cfg.backend, channels="rgbn" if self.cfg.photometric == "relit" else "rgb")
 
     def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
-              dist: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
+              dist: torch.Tensor, outside: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,
               ) -> tuple[torch.Tensor, dict[str, float]]:
         out = self._render(T.float(), K, size)
-        l_sil = silhouette_loss(out["alpha"], mask, self.cfg.silhouette_outside_weight)
+        l_sil = silhouette_loss(out["alpha"], mask, outside)
         l_edge = edge_loss(out["alpha"], dist)
         rgb = blur(out["rgb"], self.cfg.photometric_blur)
         if self.cfg.photometric == "relit":
@@ -265,11 +275,12 @@ class GSRefiner:
             tgt_t = blur(torch.from_numpy(tgt).to(dev), self.cfg.photometric_blur)
             m_t = torch.from_numpy(m).to(dev)
             dist_t = torch.from_numpy(edge_distance_map(m)).to(dev)
+            out_t = torch.from_numpy(outside_weights(m, self.cfg.silhouette_outside_weight, self.cfg.silhouette_band_px)).to(dev)
             if si == len(sizes) - 1:
                 with torch.no_grad():
                     omega.zero_()
                     tau.zero_()
-                    first_loss = float(self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t, kp)[0])
+                    first_loss = float(self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t, out_t, kp)[0])
             with torch.no_grad():
                 omega.copy_(best_xi[0])
                 tau.copy_(best_xi[1])
@@ -278,7 +289,7 @@ class GSRefiner:
             best, since = float("inf"), 0
             steps = 0
             for it in range(iters + 1):
-                loss, terms_now = self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t, kp)
+                loss, terms_now = self._loss(pose(), Kt, (sw, sh), tgt_t, m_t, dist_t, out_t, kp)
                 val = float(loss.detach())
                 if val < best * (1.0 - self.cfg.min_delta):
                     best, since = val, 0

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 
 
-def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor, outside_weight: float = 1.0) -> torch.Tensor:
+def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor, outside_weight: float | torch.Tensor = 1.0) -> torch.Tensor:
     """Silhouette term: squared difference of rendered alpha and (soft) mask over the mask area.
 
     ``sum w (a - m)^2 / sum m``: 0 when they agree, ~1 + outside_weight when they do not overlap; unlike a
@@ -16,14 +16,39 @@ def silhouette_loss(alpha: torch.Tensor, mask: torch.Tensor, outside_weight: flo
     pose (e.g. towards a smaller, farther object). ``w = m + outside_weight (1 - m)``: below 1,
     rendered opacity outside the mask costs less than mask left uncovered, as where an occluder
     hides part of the object (the visible mask lies inside the silhouette, not the reverse).
+    ``outside_weight`` may be a per-pixel (H, W) map (:func:`outside_weights`).
 
     Shape:
         alpha (H, W), mask (H, W) -> ()
     """
     d2 = (alpha - mask) ** 2
-    if outside_weight != 1.0:
+    if isinstance(outside_weight, torch.Tensor) or outside_weight != 1.0:
         d2 = d2 * (mask + outside_weight * (1.0 - mask))
     return d2.sum() / (mask.sum() + 1.0)
+
+
+def outside_weights(mask: np.ndarray, outside_weight: float, band_px: float) -> np.ndarray:
+    """Per-pixel weight of rendered opacity outside a soft mask: 1 within ``band_px`` of it.
+
+    A lower weight outside the mask lets the render cover what an occluder hides, but on the
+    silhouette's own blurred border it also biases the fit towards a larger render (a nearer
+    object); weighing the first ``band_px`` pixels beyond the mask like the mask keeps the
+    border symmetric, and occluded parts, which reach further, still cost ``outside_weight``.
+
+    Args:
+        mask: (H, W) float mask in [0, 1].
+        outside_weight: weight beyond the band.
+        band_px: band width in pixels (0: no band).
+
+    Returns:
+        (H, W) float32 weights.
+    """
+    w = np.full(mask.shape, outside_weight, np.float32)
+    if band_px > 0:
+        outside = (mask <= 0.5).astype(np.uint8)
+        if not outside.all():
+            w[cv2.distanceTransform(outside, cv2.DIST_L2, 3) <= band_px] = 1.0
+    return w
 
 
 def blur(image: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:

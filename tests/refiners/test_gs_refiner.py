@@ -17,6 +17,7 @@ from pgpose.refiners.losses import (
     blur,
     edge_distance_map,
     edge_loss,
+    outside_weights,
     relit_photometric_loss,
     reprojection_loss,
     silhouette_loss,
@@ -273,6 +274,42 @@ def test_silhouette_loss_weighs_opacity_outside_the_mask() -> None:
     a = torch.rand(8, 8, dtype=torch.float64, requires_grad=True)
     soft = torch.rand(8, 8, dtype=torch.float64)
     assert torch.autograd.gradcheck(lambda x: silhouette_loss(x, soft, 0.25), (a,))
+
+
+def test_outside_weights_are_one_within_the_band_and_the_loss_takes_them() -> None:
+    m = np.zeros((16, 16), np.float32)
+    m[4:12, 4:12] = 1.0
+    assert (outside_weights(m, 0.25, 0.0) == 0.25).all()
+    w = outside_weights(m, 0.25, 2.0)
+    assert w[7, 12] == 1.0 and w[7, 13] == 1.0 and w[7, 15] == 0.25  # 1 and 2 px outside; 4 px outside
+    assert w[4:12, 4:12].min() == 1.0
+    assert (outside_weights(np.zeros((8, 8), np.float32), 0.25, 2.0) == 0.25).all()  # no mask: nothing near it
+    a = torch.rand(16, 16)
+    mt = torch.from_numpy(m)
+    flat = torch.from_numpy(outside_weights(m, 0.25, 0.0))
+    assert float(silhouette_loss(a, mt, flat)) == pytest.approx(float(silhouette_loss(a, mt, 0.25)))
+    assert float(silhouette_loss(a, mt, torch.from_numpy(w))) > float(silhouette_loss(a, mt, 0.25))
+    with pytest.raises(ConfigError, match="silhouette_band_px"):
+        GSRefinerConfig(silhouette_band_px=-1.0).check()
+
+
+def test_band_removes_the_asymmetric_silhouette_terms_pull_towards_the_camera(toy_record, scene) -> None:
+    img, mask, T_gt = scene
+    depth = {}
+    for band in (0.0, 2.0):
+        ref = GSRefiner(GSRefinerConfig(sizes=[128], iterations=[60], silhouette_band_px=band, photometric_weight=0.0,
+                                        edge_weight=0.0, patience=60))
+        ref.attach(toy_record)
+        out = []
+        for dz in (-0.03, 0.03):
+            T0 = T_gt.copy()
+            T0[:3, 3] *= 1.0 + dz
+            T = ref.refine(img, K, mask, T0).T_cam_obj
+            out.append(float(np.linalg.norm(T[:3, 3]) / np.linalg.norm(T_gt[:3, 3]) - 1.0))
+        depth[band] = out
+    # silhouette term alone, from 3 % nearer and 3 % farther: the asymmetric border ends ~1 % nearer
+    # (measured -0.98 / -0.86 %), the band within 0.1 %
+    assert max(depth[0.0]) < -0.005 and max(abs(x) for x in depth[2.0]) < 0.003, depth
 
 
 def test_outside_weight_keeps_the_pose_behind_an_occluder(toy_record, scene) -> None:
