@@ -85,8 +85,7 @@ def depth_figure(rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
         label = f"{title}: " if i == 0 else ""
         grid.append((f"{label}view {i}: {stats}", [ref, rgb, colorize_signed(err, valid, FIGURE_LIMIT_PCT)]))
     grid.append((f"red: behind the true surface, blue: in front, full at {FIGURE_LIMIT_PCT:g} % of diameter", []))
-    tile, label_h = 192, 22
-    return image_grid(grid, tile=tile, label_h=label_h)[: len(rows) * (tile + label_h) + label_h]  # legend: its label only
+    return image_grid(grid, tile=192)
 
 
 def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size: int, overrides: list[str] = (),
@@ -133,10 +132,10 @@ def evaluate_one(obj_dir: str, variant: str, profile: str, seed: int, eval_size:
         psnr.append(10 * np.log10(1.0 / max(mse, 1e-12)))
         gt_d, gt_n = ground_truth(mesh, cam.K, f.T_cam_obj, cam.width, cam.height)
         valid = (gt_d > 0) & (o["alpha"].numpy() > 0.5) & ref_mask
-        pd = o["plane_depth"].numpy().astype(np.float64)
-        depth_err.append((pd - gt_d)[valid])
+        err = o["plane_depth"].numpy().astype(np.float64) - gt_d
+        depth_err.append(err[valid])
         if figure and len(fig_rows) < FIGURE_VIEWS:
-            fig_rows.append((ref_img, rgb.clip(0, 1), (pd - gt_d) / d * 100, valid))
+            fig_rows.append((ref_img, rgb.clip(0, 1), err / d * 100, valid))
         rn = o["normal"].numpy().astype(np.float64)
         rn /= np.linalg.norm(rn, axis=-1, keepdims=True).clip(1e-12)
         cos = np.clip((rn * gt_n).sum(-1), -1, 1)[valid]

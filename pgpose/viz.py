@@ -76,15 +76,18 @@ def normals_to_rgb(normal: np.ndarray, mask: np.ndarray | None = None) -> np.nda
 def image_grid(rows: Sequence[tuple[str, Sequence[np.ndarray]]], tile: int = 160, label_h: int = 22) -> np.ndarray:
     """A labelled grid: one row per ``(label, images)``, every image resized to ``tile`` pixels high.
 
+    A row without images is its label alone (a caption or legend line).
+
     Returns:
         (H, W, 3) uint8 RGB on a white background.
     """
     if not rows:
         raise ValueError("image_grid: no rows")
-    ncol = max(len(imgs) for _, imgs in rows)
-    canvas = np.full((len(rows) * (tile + label_h), ncol * tile, 3), 255, np.uint8)
-    for r, (label, imgs) in enumerate(rows):
-        y = r * (tile + label_h)
+    ncol = max(1, max(len(imgs) for _, imgs in rows))
+    heights = [label_h + (tile if len(imgs) else 0) for _, imgs in rows]
+    tops = np.concatenate([[0], np.cumsum(heights)[:-1]]).astype(int)
+    canvas = np.full((sum(heights), ncol * tile, 3), 255, np.uint8)
+    for (label, imgs), y in zip(rows, tops):
         cv2.putText(canvas, label, (4, y + label_h - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
         for c, img in enumerate(imgs):
             im = np.asarray(img)
