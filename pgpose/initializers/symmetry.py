@@ -27,6 +27,24 @@ def hemisphere_axes(n: int) -> np.ndarray:
     return np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], 1)
 
 
+def centred_sample(points: np.ndarray, sample: int, seed: int, where: str):
+    """A seeded subsample of at most ``sample`` points, centred: ``(centroid (3,), points - centroid
+    (M, 3), their KD-tree)``.
+
+    Raises:
+        ShapeError: ``points`` is not (N, 3) with N >= 10 (``where`` names the caller).
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 10:
+        raise ShapeError(f"{where}: expected (N, 3) points with N >= 10, got {P.shape}")
+    if len(P) > sample:
+        P = P[np.random.default_rng(seed).choice(len(P), sample, replace=False)]
+    c = P.mean(0)
+    return c, P - c, cKDTree(P - c)
+
+
 def _icp(tree, Q: np.ndarray, R: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     """Rigid ICP of ``Q @ R.T`` onto ``Q`` (point to point); returns ``(R, t)``."""
     t = np.zeros(3)
@@ -65,16 +83,7 @@ def near_symmetries(points: np.ndarray, diameter: float, max_chamfer: float = 0.
     Raises:
         ShapeError: ``points`` is not (N, 3) with N >= 10.
     """
-    from scipy.spatial import cKDTree
-
-    P = np.asarray(points, np.float64)
-    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 10:
-        raise ShapeError(f"near_symmetries: expected (N, 3) points with N >= 10, got {P.shape}")
-    if len(P) > sample:
-        P = P[np.random.default_rng(seed).choice(len(P), sample, replace=False)]
-    c = P.mean(0)
-    Q = P - c
-    tree = cKDTree(Q)
+    c, Q, tree = centred_sample(points, sample, seed, "near_symmetries")
     half = hemisphere_axes(axes)  # a half turn about -a is the half turn about a; other angles need both
     rotvecs = np.concatenate([h * np.radians(ang) for ang in angles_deg
                               for h in ((half,) if abs(abs(ang) - 180.0) < 1e-9 else (half, -half))])

@@ -9,9 +9,10 @@ Steps of :meth:`PosePipeline.estimate`:
    in the given image's camera;
 3. *init*: the variant's initialiser (``pnp`` with its retrieval fallback, or ``retrieval``);
 4. *refine*: the variant's refiner (``gs`` or ``none``) on each hypothesis (by default ranked
-   after the coarse stages, the winner alone refined at the fine stage), the best kept; where
-   the pipeline segmented the query itself, the mask rounds (re-segment with the refined
-   silhouette, refine again);
+   after the coarse stages, the winner alone refined at the fine stage), the best kept; for an
+   object with a spin axis (a mug), turns of it about that axis scored by silhouette
+   (``spin_step_deg``, :mod:`pgpose.initializers.spin`); where the pipeline segmented the query
+   itself, the mask rounds (re-segment with the refined silhouette, refine again);
 5. *flip check*: a refined pose whose render cannot explain the crop under any directional
    light is compared with its near-symmetric turns (``flip_check``).
 """
@@ -28,6 +29,7 @@ import numpy as np
 from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
+from pgpose.initializers.spin import SpinAxis, spin_axis
 from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
@@ -81,6 +83,7 @@ class PosePipeline:
         self.flip_margin = float(cfg.flip_margin)
         self.flip_tolerance = float(cfg.flip_tolerance)
         self._scorer: SilhouetteScorer | None = None
+        self.spin = self._find_spin_axis(record) if cfg.spin_step_deg > 0 else None
         self.locator = QueryLocator(record, query_segmenter, cfg.query)
         self.initializer = self.variant.build("initializer")
         self.initializer.attach(record)
@@ -163,6 +166,8 @@ class PosePipeline:
 
         t = time.perf_counter()
         ref = self._refine_best(crop_img, crop.K, crop_mask, init)
+        if crop_mask is not None and ref.name != "none" and self.spin is not None:
+            ref = self._check_spin(crop_img, crop.K, crop_mask, ref)
         if self.mask_rounds and mask is None and crop_mask is not None and ref.name != "none":
             ref, crop_mask = self._mask_rounds(crop_img, crop.K, crop_mask, init, ref)
         relit = None
@@ -229,6 +234,71 @@ class PosePipeline:
                 best, best_score = r, s
         best.info = {**best.info, "flip_check": info}
         return best, best_score
+
+    def _find_spin_axis(self, record: Any) -> SpinAxis | None:
+        """The record's spin axis (:func:`~pgpose.initializers.spin.spin_axis`), None without one
+        or where the object is symmetric (its turns do not change ADD-S, and the record says so)."""
+        if bool(getattr(getattr(record, "meta", None), "symmetric", False)):
+            return None
+        cloud = getattr(record, "points", None)
+        pts = cloud.points if cloud is not None else record.gaussians.means.detach().double().numpy()
+        if len(pts) < 10:
+            return None
+        axis = spin_axis(pts, float(record.meta.diameter), self.settings.spin_max_chamfer)
+        return axis if axis is not None and axis.chamfer >= self.settings.spin_min_chamfer else None
+
+    def _check_spin(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, ref: Any) -> Any:
+        """The refined pose, or a turn of it about the spin axis whose silhouette fits the mask
+        clearly better and whose refinement ends at a lower loss; ``info["spin"]`` says what
+        was scored and tried."""
+        assert self.spin is not None
+        scorer = self._silhouette_scorer()
+        reach = int(self.settings.spin_shift_px)
+
+        def aligned(T: np.ndarray) -> tuple[float, np.ndarray]:
+            """IoU of the silhouette at ``T`` moved by the image shift that fits the mask best, and
+            ``T`` with that shift (the turned body's offset, which the refined pose had taken up)."""
+            sil = scorer.silhouette(T, K, mask.shape)
+            if sil is None:
+                return 0.0, T
+            score, (dx, dy) = best_shift(sil, mask, reach)
+            moved = T.copy()
+            moved[:2, 3] += T[2, 3] * np.array([dx / K[0, 0], dy / K[1, 1]])
+            return score, moved
+
+        step = self.settings.spin_step_deg
+        angles = np.arange(step, 360.0 - step / 2, step)
+        base = aligned(ref.T_cam_obj)[0]
+        turned = [aligned(ref.T_cam_obj @ self.spin.turn(a)) for a in angles]
+        scores = np.array([t[0] for t in turned])
+        # a turn in another basin: a local maximum of the IoU at least spin_min_turn_deg from the pose
+        far = np.minimum(angles, 360.0 - angles) >= self.settings.spin_min_turn_deg
+        local = (scores >= np.roll(scores, 1)) & (scores >= np.roll(scores, -1))
+        cand = np.flatnonzero(far & local)
+        info: dict[str, Any] = {"iou": round(base, 4)}
+        best = ref
+        if len(cand) and np.isfinite(ref.loss):
+            i = int(cand[np.argmax(scores[cand])])
+            info.update({"turn_deg": float(angles[i]), "turn_iou": round(float(scores[i]), 4)})
+            if scores[i] >= base - self.settings.spin_margin:
+                extra = {"again": True} if self._refiner_takes_again and self.settings.spin_fine_only else {}
+                r = self.refiner.refine(image, K, mask, turned[i][1], **extra)
+                r_iou = aligned(r.T_cam_obj)[0]
+                ok = bool(np.isfinite(r.loss) and r.loss < ref.loss and r_iou >= base + self.settings.spin_gain)
+                info["tried"] = {"loss": round(float(r.loss), 6), "iou": round(r_iou, 4)}
+                if ok and self.settings.spin_relit_margin < 1.0:
+                    # a part turned in front of the body leaves the outline alone; its shading does not
+                    relit_base = scorer.relit(ref.T_cam_obj, K, image, mask)
+                    relit_turn = scorer.relit(r.T_cam_obj, K, image, mask)
+                    info["tried"]["relit"] = [round(relit_base, 4), round(relit_turn, 4)]
+                    ok = relit_turn <= relit_base + self.settings.spin_relit_margin
+                info["tried"]["kept"] = ok
+                if ok:
+                    r.info = {**ref.info, **r.info, "from": f"{ref.info.get('from', 'init')}+spin{angles[i]:.0f}"}
+                    _continues(r, ref)
+                    best = r
+        best.info = {**best.info, "spin": info}
+        return best
 
     def _mask_rounds(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any,
                      ref: Any) -> tuple[Any, np.ndarray]:
@@ -321,6 +391,34 @@ class PosePipeline:
         if len(cands) > 1:
             best.info = {**best.info, "hypotheses": scores}
         return best
+
+
+def best_shift(silhouette: np.ndarray, mask: np.ndarray, reach: int) -> tuple[float, tuple[int, int]]:
+    """The integer image shift (at most ``reach`` px each way) that moves ``silhouette`` onto
+    ``mask`` best: ``(IoU, (dx, dy))``, searched in steps of 2 px and then 1 px around the best.
+
+    Shape:
+        silhouette (H, W) bool, mask (H, W) bool
+    """
+    def iou_at(dx: int, dy: int) -> float:
+        moved = np.zeros_like(silhouette)
+        h, w = silhouette.shape
+        moved[max(dy, 0):h + min(dy, 0), max(dx, 0):w + min(dx, 0)] = \
+            silhouette[max(-dy, 0):h + min(-dy, 0), max(-dx, 0):w + min(-dx, 0)]
+        return mask_iou(moved, mask)
+
+    best = (iou_at(0, 0), (0, 0))
+    coarse = range(-(reach // 2) * 2, reach + 1, 2)
+    for dy in coarse:
+        for dx in coarse:
+            if dx or dy:
+                best = max(best, (iou_at(dx, dy), (dx, dy)))
+    cx, cy = best[1]
+    for dy in (cy - 1, cy, cy + 1):
+        for dx in (cx - 1, cx, cx + 1):
+            if abs(dx) <= reach and abs(dy) <= reach and (dx, dy) != (cx, cy):
+                best = max(best, (iou_at(dx, dy), (dx, dy)))
+    return best
 
 
 def _continues(later: Any, earlier: Any) -> Any:

@@ -289,3 +289,43 @@ def test_detail_crop_is_the_working_window_sharper(toy_record, frame) -> None:
     assert pipe._detail(img, K, make_crop(K, 100, 50, 100, pipe.working_size)) is None  # nothing to add
     pipe.locator.segmenter.cfg.detail_scale = 1
     assert pipe._detail(img, K, wide) is None
+
+
+def test_spin_check_finds_the_turn_the_outline_fits(toy_record, frame) -> None:
+    """A pose turned 60 degrees about the toy box's z axis (given to the pipeline as a spin
+    axis) comes back: the IoU's best far local maximum is refined and kept; the right pose stays."""
+    from pgpose.initializers.spin import SpinAxis
+
+    img, mask, K, T = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    assert pipe.spin is None  # a box has no spin axis
+    c = toy_record.gaussians.means.detach().double().mean(0).numpy()
+    pipe.spin = SpinAxis(np.array([0.0, 0.0, 1.0]), c, 0.03)
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    ci, cm = cut(img, crop), cut(mask, crop)
+    wrong = pipe.refiner.refine(ci, crop.K, cm, T @ pipe.spin.turn(-60.0))
+    wrong.info = {"from": "pnp"}
+    out = pipe._check_spin(ci, crop.K, cm, wrong)
+    info = out.summary()["spin"]
+    assert info["tried"]["kept"] and info["tried"]["iou"] >= info["iou"] + pipe.settings.spin_gain
+    assert out.info["from"].startswith("pnp+spin")
+    # the box is symmetric in shape under a half turn about that axis: either is the outline's
+    err = min(_rot_err(out.T_cam_obj[:3, :3], T[:3, :3]), _rot_err(out.T_cam_obj[:3, :3], T[:3, :3] @ _half_turn(toy_record, 2)[:3, :3]))
+    assert err < 8.0
+    right = pipe.refiner.refine(ci, crop.K, cm, T)
+    kept = pipe._check_spin(ci, crop.K, cm, right)
+    assert kept is right and not kept.info["spin"].get("tried", {}).get("kept", False)
+    with pytest.raises(ConfigError, match="spin_step_deg"):
+        PosePipeline(toy_record, "full", overrides=["pipeline.spin_step_deg=180"])
+
+
+def test_best_shift_finds_the_offset_within_reach() -> None:
+    from pgpose.pose.pipeline import best_shift
+
+    sil = np.zeros((64, 64), bool)
+    sil[20:40, 10:30] = True
+    mask = np.roll(np.roll(sil, 3, axis=1), -5, axis=0)
+    assert best_shift(sil, mask, 6) == (1.0, (3, -5))
+    iou, (dx, dy) = best_shift(sil, mask, 2)  # out of reach: the closest it may go
+    assert iou < 1.0 and abs(dx) <= 2 and abs(dy) <= 2
+    assert best_shift(sil, sil, 0) == (1.0, (0, 0))
