@@ -60,15 +60,15 @@ class PipelineConfig:
     spin_fine_only: bool = cfg_field(False, "refine the turn at the fine stage only (a refiner taking again=True), as "
                                             "the mask rounds do: mug frames 3.6 -> 3.0 s, held-out mug 66.7 -> 63.3 %")
     spin_min_turn_deg: float = cfg_field(30.0, "turns closer than this to the refined pose are in its own basin")
-    spin_margin: float = cfg_field(0.03, "the best turn (a local maximum of the IoU) is refined where its IoU is at "
-                                         "most this below the pose's (the turn keeps the pose's translation, which "
-                                         "the refinement then corrects)")
+    spin_margin: float = cfg_field(0.03, "the best turn (a local maximum of the shifted IoU) is refined where its IoU "
+                                         "is at most this below the pose's (the refinement corrects what the shift "
+                                         "cannot: depth, tilt)")
     spin_gain: float = cfg_field(0.01, "the refined turn is kept where its silhouette IoU is higher by at least this "
                                        "and its refined loss lower (the loss alone, with its photometric term under "
                                        "another light, also took turns that fit the outline worse)")
-    spin_relit_margin: float = cfg_field(0.15, "and where its relit score is at most this above the pose's (a part "
-                                               "turned in front of the body fits the outline as well as one behind "
-                                               "it; 1 or more: not checked)")
+    spin_relit_margin: float = cfg_field(0.15, "the kept turn's relit score may exceed the pose's by at most this (a "
+                                               "part turned in front of the body fits the outline as well as one "
+                                               "behind it, its shading does not; 1 or more: not checked)")
     spin_min_chamfer: float = cfg_field(0.015, "a spin axis whose turns map the points closer than this onto themselves "
                                                "is a symmetry (a bottle, 0.010): its turns look alike and are not "
                                                "searched")
@@ -90,11 +90,13 @@ class PipelineConfig:
                               f"got {self.hypothesis_stage!r}")
         if self.mask_rounds < 0:
             raise ConfigError(f"pipeline: mask_rounds must be >= 0, got {self.mask_rounds}")
-        if min(self.spin_step_deg, self.spin_shift_px, self.spin_margin, self.spin_gain, self.spin_relit_margin, self.spin_min_turn_deg, self.spin_min_chamfer, self.spin_max_chamfer) < 0 or self.spin_step_deg >= 180:
-            raise ConfigError(f"pipeline: need 0 <= spin_step_deg < 180 and the other spin_* settings >= 0, got "
-                              f"spin_step_deg={self.spin_step_deg}, spin_shift_px={self.spin_shift_px}, spin_min_turn_deg={self.spin_min_turn_deg}, "
-                              f"spin_margin={self.spin_margin}, spin_gain={self.spin_gain}, spin_min_chamfer="
-                              f"{self.spin_min_chamfer}, spin_max_chamfer={self.spin_max_chamfer}")
+        spin = {name: getattr(self, name) for name in ("spin_step_deg", "spin_shift_px", "spin_min_turn_deg",
+                                                       "spin_margin", "spin_gain", "spin_relit_margin",
+                                                       "spin_min_chamfer", "spin_max_chamfer")}
+        bad = {k: v for k, v in spin.items() if v < 0}
+        if bad or self.spin_step_deg >= 180:
+            raise ConfigError(f"pipeline: need 0 <= spin_step_deg < 180 and every spin_* setting >= 0, got "
+                              f"{', '.join(f'{k}={v}' for k, v in (bad or {'spin_step_deg': self.spin_step_deg}).items())}")
         if min(self.flip_check, self.flip_margin, self.flip_tolerance, self.hypothesis_tolerance) < 0:
             raise ConfigError(f"pipeline: flip_check, flip_margin, flip_tolerance and hypothesis_tolerance must be "
                               f">= 0, got {self.flip_check}, {self.flip_margin}, {self.flip_tolerance} and "
