@@ -12,12 +12,14 @@ the right turn (the handle's outline) and a plateau elsewhere, so a pose the cor
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
 
 from pgpose.geometry.so3 import so3_exp, so3_log
 from pgpose.initializers.symmetry import _icp, centred_sample, hemisphere_axes
+from pgpose.segmenters.grabcut import mask_iou
 
 
 @dataclass(frozen=True)
@@ -95,4 +97,69 @@ def spin_axis(points: np.ndarray, diameter: float, max_chamfer: float = 0.04, ax
     return SpinAxis(direction, point + c, worst)
 
 
-__all__ = ["SpinAxis", "spin_axis"]
+def best_shift(silhouette: np.ndarray, mask: np.ndarray, reach: int) -> tuple[float, tuple[int, int]]:
+    """The integer image shift (at most ``reach`` px each way) that moves ``silhouette`` onto
+    ``mask`` best: ``(IoU, (dx, dy))``, searched in steps of 2 px and then 1 px around the best.
+
+    Shape:
+        silhouette (H, W) bool, mask (H, W) bool
+    """
+    def iou_at(dx: int, dy: int) -> float:
+        moved = np.zeros_like(silhouette)
+        h, w = silhouette.shape
+        moved[max(dy, 0):h + min(dy, 0), max(dx, 0):w + min(dx, 0)] = \
+            silhouette[max(-dy, 0):h + min(-dy, 0), max(-dx, 0):w + min(-dx, 0)]
+        return mask_iou(moved, mask)
+
+    best = (iou_at(0, 0), (0, 0))
+    coarse = range(-(reach // 2) * 2, reach + 1, 2)
+    for dy in coarse:
+        for dx in coarse:
+            if dx or dy:
+                best = max(best, (iou_at(dx, dy), (dx, dy)))
+    cx, cy = best[1]
+    for dy in (cy - 1, cy, cy + 1):
+        for dx in (cx - 1, cx, cx + 1):
+            if abs(dx) <= reach and abs(dy) <= reach and (dx, dy) != (cx, cy):
+                best = max(best, (iou_at(dx, dy), (dx, dy)))
+    return best
+
+
+def aligned_iou(scorer: Any, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray,
+                reach: int) -> tuple[float, np.ndarray]:
+    """Silhouette IoU of the pose moved by the image shift (:func:`best_shift`) that fits the
+    mask best, and the pose with that shift applied (``scorer``: a
+    :class:`~pgpose.initializers.verify.SilhouetteScorer` attached to the record).
+
+    Shape:
+        T_cam_obj (4, 4), K (3, 3), mask (H, W) bool
+    """
+    sil = scorer.silhouette(T_cam_obj, K, mask.shape)
+    if sil is None:
+        return 0.0, T_cam_obj
+    score, (dx, dy) = best_shift(sil, mask, reach)
+    moved = np.array(T_cam_obj, np.float64)
+    moved[:2, 3] += moved[2, 3] * np.array([dx / K[0, 0], dy / K[1, 1]])
+    return score, moved
+
+
+def score_turns(scorer: Any, axis: SpinAxis, T_cam_obj: np.ndarray, K: np.ndarray, mask: np.ndarray,
+                step_deg: float, reach: int) -> tuple[float, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The pose's shifted silhouette IoU and that of its turns about ``axis`` by every multiple of
+    ``step_deg``: ``(base, angles (A,), ious (A,), shifted turned poses)``. A pose fitted with a
+    part in the wrong place has moved its body to make up for it, hence the shift."""
+    angles = np.arange(step_deg, 360.0 - step_deg / 2, step_deg)
+    base = aligned_iou(scorer, T_cam_obj, K, mask, reach)[0]
+    turned = [aligned_iou(scorer, T_cam_obj @ axis.turn(float(a)), K, mask, reach) for a in angles]
+    return base, angles, np.array([t[0] for t in turned]), [t[1] for t in turned]
+
+
+def far_maxima(angles: np.ndarray, ious: np.ndarray, min_turn_deg: float) -> np.ndarray:
+    """Indices of the turns that are local maxima of the IoU (circularly) at least
+    ``min_turn_deg`` from the pose: candidates in another basin."""
+    far = np.minimum(angles, 360.0 - angles) >= min_turn_deg
+    local = (ious >= np.roll(ious, 1)) & (ious >= np.roll(ious, -1))
+    return np.flatnonzero(far & local)
+
+
+__all__ = ["SpinAxis", "aligned_iou", "best_shift", "far_maxima", "score_turns", "spin_axis"]

@@ -29,7 +29,7 @@ import numpy as np
 from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
-from pgpose.initializers.spin import SpinAxis, spin_axis
+from pgpose.initializers.spin import SpinAxis, aligned_iou, far_maxima, score_turns, spin_axis
 from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
@@ -254,27 +254,9 @@ class PosePipeline:
         assert self.spin is not None
         scorer = self._silhouette_scorer()
         reach = int(self.settings.spin_shift_px)
-
-        def aligned(T: np.ndarray) -> tuple[float, np.ndarray]:
-            """IoU of the silhouette at ``T`` moved by the image shift that fits the mask best, and
-            ``T`` with that shift (the turned body's offset, which the refined pose had taken up)."""
-            sil = scorer.silhouette(T, K, mask.shape)
-            if sil is None:
-                return 0.0, T
-            score, (dx, dy) = best_shift(sil, mask, reach)
-            moved = T.copy()
-            moved[:2, 3] += T[2, 3] * np.array([dx / K[0, 0], dy / K[1, 1]])
-            return score, moved
-
-        step = self.settings.spin_step_deg
-        angles = np.arange(step, 360.0 - step / 2, step)
-        base = aligned(ref.T_cam_obj)[0]
-        turned = [aligned(ref.T_cam_obj @ self.spin.turn(a)) for a in angles]
-        scores = np.array([t[0] for t in turned])
-        # a turn in another basin: a local maximum of the IoU at least spin_min_turn_deg from the pose
-        far = np.minimum(angles, 360.0 - angles) >= self.settings.spin_min_turn_deg
-        local = (scores >= np.roll(scores, 1)) & (scores >= np.roll(scores, -1))
-        cand = np.flatnonzero(far & local)
+        base, angles, scores, poses = score_turns(scorer, self.spin, ref.T_cam_obj, K, mask,
+                                                  self.settings.spin_step_deg, reach)
+        cand = far_maxima(angles, scores, self.settings.spin_min_turn_deg)
         info: dict[str, Any] = {"iou": round(base, 4)}
         best = ref
         if len(cand) and np.isfinite(ref.loss):
@@ -282,8 +264,8 @@ class PosePipeline:
             info.update({"turn_deg": float(angles[i]), "turn_iou": round(float(scores[i]), 4)})
             if scores[i] >= base - self.settings.spin_margin:
                 extra = {"again": True} if self._refiner_takes_again and self.settings.spin_fine_only else {}
-                r = self.refiner.refine(image, K, mask, turned[i][1], **extra)
-                r_iou = aligned(r.T_cam_obj)[0]
+                r = self.refiner.refine(image, K, mask, poses[i], **extra)
+                r_iou = aligned_iou(scorer, r.T_cam_obj, K, mask, reach)[0]
                 ok = bool(np.isfinite(r.loss) and r.loss < ref.loss and r_iou >= base + self.settings.spin_gain)
                 info["tried"] = {"loss": round(float(r.loss), 6), "iou": round(r_iou, 4)}
                 if ok and self.settings.spin_relit_margin < 1.0:
@@ -391,34 +373,6 @@ class PosePipeline:
         if len(cands) > 1:
             best.info = {**best.info, "hypotheses": scores}
         return best
-
-
-def best_shift(silhouette: np.ndarray, mask: np.ndarray, reach: int) -> tuple[float, tuple[int, int]]:
-    """The integer image shift (at most ``reach`` px each way) that moves ``silhouette`` onto
-    ``mask`` best: ``(IoU, (dx, dy))``, searched in steps of 2 px and then 1 px around the best.
-
-    Shape:
-        silhouette (H, W) bool, mask (H, W) bool
-    """
-    def iou_at(dx: int, dy: int) -> float:
-        moved = np.zeros_like(silhouette)
-        h, w = silhouette.shape
-        moved[max(dy, 0):h + min(dy, 0), max(dx, 0):w + min(dx, 0)] = \
-            silhouette[max(-dy, 0):h + min(-dy, 0), max(-dx, 0):w + min(-dx, 0)]
-        return mask_iou(moved, mask)
-
-    best = (iou_at(0, 0), (0, 0))
-    coarse = range(-(reach // 2) * 2, reach + 1, 2)
-    for dy in coarse:
-        for dx in coarse:
-            if dx or dy:
-                best = max(best, (iou_at(dx, dy), (dx, dy)))
-    cx, cy = best[1]
-    for dy in (cy - 1, cy, cy + 1):
-        for dx in (cx - 1, cx, cx + 1):
-            if abs(dx) <= reach and abs(dy) <= reach and (dx, dy) != (cx, cy):
-                best = max(best, (iou_at(dx, dy), (dx, dy)))
-    return best
 
 
 def _continues(later: Any, earlier: Any) -> Any:

@@ -58,3 +58,14 @@ def test_turns_keep_the_axis_fixed_and_compose() -> None:
 def test_shape_check() -> None:
     with pytest.raises(ShapeError, match="spin_axis"):
         spin_axis(np.zeros((5, 3)), 1.0)
+
+
+def test_far_maxima_are_circular_local_maxima_away_from_the_pose() -> None:
+    from pgpose.initializers.spin import far_maxima
+
+    angles = np.arange(15.0, 360.0, 15.0)  # 23 turns
+    ious = np.linspace(0.5, 0.6, len(angles))  # rising: a maximum at 345 degrees, 15 from the pose
+    ious[1] = 0.95   # 30 degrees: a peak, far enough
+    ious[0] = 0.9    # 15 degrees: near the pose (and below its neighbour)
+    ious[10] = 0.9   # 165 degrees: a peak
+    assert list(far_maxima(angles, ious, 30.0)) == [1, 10]

@@ -320,7 +320,7 @@ def test_spin_check_finds_the_turn_the_outline_fits(toy_record, frame) -> None:
 
 
 def test_best_shift_finds_the_offset_within_reach() -> None:
-    from pgpose.pose.pipeline import best_shift
+    from pgpose.initializers.spin import best_shift
 
     sil = np.zeros((64, 64), bool)
     sil[20:40, 10:30] = True
