@@ -54,7 +54,7 @@ from pgpose.initializers.base import InitResult, check_query
 from pgpose.initializers.contour import fit_contour
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
 from pgpose.initializers.solve import refine_rotation, solve_pnp
-from pgpose.initializers.symmetry import near_symmetries
+from pgpose.initializers.symmetry import near_symmetries, shape_points
 from pgpose.initializers.verify import SilhouetteScorer
 
 
@@ -171,8 +171,7 @@ class PnPInitializer:
         self.center = record.center
         self.flips = []
         if self.cfg.flip_hypotheses:
-            cloud = record.points
-            pts = cloud.points if cloud is not None else record.gaussians.means.detach().double().numpy()
+            pts = shape_points(record)
             if len(pts) >= 10:
                 self.flips = near_symmetries(pts, float(record.meta.diameter), self.cfg.flip_max_chamfer, self.cfg.flip_max)
 

@@ -40,15 +40,20 @@ class SpinAxis:
     def turn(self, angle_deg: float) -> np.ndarray:
         """(4, 4) object-frame transform ``S`` turning by ``angle_deg`` about the axis (a pose
         ``T`` turned is ``T @ S``)."""
-        R = so3_exp(torch.from_numpy(self.direction * np.radians(angle_deg))[None]).numpy()[0]
+        R = _rotation(self.direction, angle_deg)
         S = np.eye(4)
         S[:3, :3] = R
         S[:3, 3] = self.point - R @ self.point
         return S
 
 
+def _rotation(direction: np.ndarray, angle_deg: float) -> np.ndarray:
+    """(3, 3) rotation by ``angle_deg`` about the unit ``direction``."""
+    return so3_exp(torch.from_numpy(np.asarray(direction, np.float64) * np.radians(angle_deg))[None]).numpy()[0]
+
+
 def _turn_chamfer(tree, Q: np.ndarray, direction: np.ndarray, point: np.ndarray, angle_deg: float) -> float:
-    R = so3_exp(torch.from_numpy(direction * np.radians(angle_deg))[None]).numpy()[0]
+    R = _rotation(direction, angle_deg)
     X = (Q - point) @ R.T + point
     return float(tree.query(X)[0].mean())
 
@@ -83,7 +88,7 @@ def spin_axis(points: np.ndarray, diameter: float, max_chamfer: float = 0.04, ax
     cand = hemisphere_axes(axes)
     scores = [_turn_chamfer(tree, Q, a, np.zeros(3), 90.0) for a in cand]
     a0 = cand[int(np.argmin(scores))]
-    R0 = so3_exp(torch.from_numpy(a0 * np.pi / 2)[None]).numpy()[0]
+    R0 = _rotation(a0, 90.0)
     R, t = _icp(tree, Q, R0, icp_iterations)
     w = so3_log(torch.from_numpy(R)[None]).numpy()[0]
     if np.linalg.norm(w) < 1e-6:

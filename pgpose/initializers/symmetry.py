@@ -11,6 +11,8 @@ transforms ``S`` (a pose ``T`` then has the flipped hypothesis ``T @ S``).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -25,6 +27,12 @@ def hemisphere_axes(n: int) -> np.ndarray:
     polar = np.arccos(1.0 - i / n)
     azimuth = np.pi * (1.0 + 5.0**0.5) * i
     return np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], 1)
+
+
+def shape_points(record: Any) -> np.ndarray:
+    """(N, 3) object-frame points of a record's shape: ``points.ply``, else the Gaussians' centres."""
+    cloud = getattr(record, "points", None)
+    return cloud.points if cloud is not None else record.gaussians.means.detach().double().numpy()
 
 
 def centred_sample(points: np.ndarray, sample: int, seed: int, where: str):

@@ -30,6 +30,7 @@ from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
 from pgpose.initializers.spin import SpinAxis, aligned_iou, far_maxima, score_turns, spin_axis
+from pgpose.initializers.symmetry import shape_points
 from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
@@ -240,8 +241,7 @@ class PosePipeline:
         or where the object is symmetric (its turns do not change ADD-S, and the record says so)."""
         if bool(getattr(getattr(record, "meta", None), "symmetric", False)):
             return None
-        cloud = getattr(record, "points", None)
-        pts = cloud.points if cloud is not None else record.gaussians.means.detach().double().numpy()
+        pts = shape_points(record)
         if len(pts) < 10:
             return None
         axis = spin_axis(pts, float(record.meta.diameter), self.settings.spin_max_chamfer)
