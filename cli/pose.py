@@ -206,6 +206,8 @@ def _quality_text(quality: dict[str, float]) -> str:
     parts = [f"relit={quality['relit']:.2f}"] if "relit" in quality else []
     if "silhouette_iou" in quality:
         parts.append(f"iou={quality['silhouette_iou']:.2f}")
+    if quality.get("spin_spread_deg"):
+        parts.append(f"spin-spread={quality['spin_spread_deg']:.0f}deg")
     return (" " + " ".join(parts)) if parts else ""
 
 

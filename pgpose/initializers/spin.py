@@ -167,4 +167,21 @@ def far_maxima(angles: np.ndarray, ious: np.ndarray, min_turn_deg: float) -> np.
     return np.flatnonzero(far & local)
 
 
-__all__ = ["SpinAxis", "aligned_iou", "best_shift", "far_maxima", "score_turns", "spin_axis"]
+def turn_spread(angles: np.ndarray, ious: np.ndarray, pose_iou: float, at_deg: float = 0.0,
+                tolerance: float = 0.005) -> float:
+    """How far about the spin axis the outline leaves a pose open: the largest turn (degrees,
+    0-180) from the pose, at ``at_deg``, to a scored turn whose IoU is within ``tolerance`` of
+    the pose's own ``pose_iou``. A mug whose handle is in view has one narrow peak (a spread of
+    0 or a step); with the handle hidden, every turn that keeps it hidden fits alike.
+
+    Shape:
+        angles (A,) degrees, ious (A,) -> float
+    """
+    a = np.asarray(angles, np.float64)
+    ok = np.asarray(ious, np.float64) >= pose_iou - tolerance
+    if not ok.any():
+        return 0.0
+    return float(np.abs((a[ok] - at_deg + 180.0) % 360.0 - 180.0).max())
+
+
+__all__ = ["SpinAxis", "aligned_iou", "best_shift", "far_maxima", "score_turns", "spin_axis", "turn_spread"]

@@ -29,7 +29,7 @@ import numpy as np
 from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
-from pgpose.initializers.spin import SpinAxis, aligned_iou, far_maxima, score_turns, spin_axis
+from pgpose.initializers.spin import SpinAxis, aligned_iou, far_maxima, score_turns, spin_axis, turn_spread
 from pgpose.initializers.symmetry import shape_points
 from pgpose.initializers.verify import SilhouetteScorer
 from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
@@ -191,6 +191,9 @@ class PosePipeline:
             sil = scorer.silhouette(ref.T_cam_obj, K, mask.shape)
             quality["silhouette_iou"] = mask_iou(sil, mask) if sil is not None else 0.0
             quality["relit"] = float(relit) if relit is not None else float(scorer.relit(ref.T_cam_obj, K, image, mask))
+        spread = (getattr(ref, "info", None) or {}).get("spin", {}).get("spread_deg")
+        if spread is not None:
+            quality["spin_spread_deg"] = float(spread)
         return quality
 
     def _detail(self, image: np.ndarray, K: np.ndarray, crop: Crop) -> np.ndarray | None:
@@ -258,7 +261,7 @@ class PosePipeline:
                                                   self.settings.spin_step_deg, reach)
         cand = far_maxima(angles, scores, self.settings.spin_min_turn_deg)
         info: dict[str, Any] = {"iou": round(base, 4)}
-        best = ref
+        best, at, best_iou = ref, 0.0, base
         if len(cand) and np.isfinite(ref.loss):
             i = int(cand[np.argmax(scores[cand])])
             info.update({"turn_deg": float(angles[i]), "turn_iou": round(float(scores[i]), 4)})
@@ -278,7 +281,9 @@ class PosePipeline:
                 if ok:
                     r.info = {**ref.info, **r.info, "from": f"{ref.info.get('from', 'init')}+spin{angles[i]:.0f}"}
                     _continues(r, ref)
-                    best = r
+                    best, at, best_iou = r, float(angles[i]), r_iou
+        info["spread_deg"] = turn_spread(np.append(angles, 0.0), np.append(scores, base), best_iou, at,
+                                         self.settings.spin_spread_iou)
         best.info = {**best.info, "spin": info}
         return best
 

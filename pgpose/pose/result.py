@@ -25,7 +25,10 @@ class PoseResult:
         quality: how well the pose explains the query: ``silhouette_iou``, the IoU of the
             silhouette rendered at the pose with the object mask it was refined against (absent
             without a mask or a pose); ``relit``, where the flip check scored it, the share of
-            the crop's appearance the render cannot explain under any directional light.
+            the crop's appearance the render cannot explain under any directional light;
+            ``spin_spread_deg``, for an object with a spin axis (a mug), the largest turn about
+            it whose outline fits the mask as well as the pose's (0: the outline fixes the
+            turn; 60-180: a hidden handle, the turn is a guess).
     """
 
     T_cam_obj: np.ndarray | None

@@ -75,6 +75,8 @@ class PipelineConfig:
     spin_max_chamfer: float = cfg_field(0.04, "the points turned about a spin axis by 45-180 degrees must lie within "
                                               "this fraction of the diameter of themselves (mean nearest-neighbour "
                                               "distance; mugs 0.027-0.029, bottles 0.010, boxes and wedges 0.056+)")
+    spin_spread_iou: float = cfg_field(0.005, "quality.spin_spread_deg counts the turns whose shifted silhouette IoU "
+                                              "lies within this of the pose's: the outline cannot tell them apart")
     query: LearnedSegmenterConfig = cfg_field(LearnedSegmenterConfig(), "the learned query segmenter: thresholds, "
                                               "localisation scales, GrabCut, prior_weight (query_segmenter learned)")
 
@@ -92,7 +94,7 @@ class PipelineConfig:
             raise ConfigError(f"pipeline: mask_rounds must be >= 0, got {self.mask_rounds}")
         spin = {name: getattr(self, name) for name in ("spin_step_deg", "spin_shift_px", "spin_min_turn_deg",
                                                        "spin_margin", "spin_gain", "spin_relit_margin",
-                                                       "spin_min_chamfer", "spin_max_chamfer")}
+                                                       "spin_min_chamfer", "spin_max_chamfer", "spin_spread_iou")}
         bad = {k: v for k, v in spin.items() if v < 0}
         if bad or self.spin_step_deg >= 180:
             raise ConfigError(f"pipeline: need 0 <= spin_step_deg < 180 and every spin_* setting >= 0, got "

@@ -69,3 +69,21 @@ def test_far_maxima_are_circular_local_maxima_away_from_the_pose() -> None:
     ious[0] = 0.9    # 15 degrees: near the pose (and below its neighbour)
     ious[10] = 0.9   # 165 degrees: a peak
     assert list(far_maxima(angles, ious, 30.0)) == [1, 10]
+
+
+def test_turn_spread_is_the_widest_turn_that_fits_as_well() -> None:
+    from pgpose.initializers.spin import turn_spread
+
+    angles = np.arange(0.0, 360.0, 15.0)  # the pose itself at 0
+    peak = np.where(angles == 0.0, 0.98, 0.90)  # a handle in view: one narrow peak
+    assert turn_spread(angles, peak, 0.98) == 0.0
+    plateau = peak.copy()
+    plateau[(angles <= 45.0) | (angles >= 300.0)] = 0.978  # a hidden handle: -60 .. +45 fit alike
+    assert turn_spread(angles, plateau, 0.98) == 60.0
+    assert turn_spread(angles, plateau, 0.98, tolerance=0.001) == 0.0
+    # measured from a kept turn at 30 degrees: the far end of the plateau is 90 degrees away
+    assert turn_spread(angles, plateau, 0.978, at_deg=30.0) == 90.0
+    # a half turn fitting as well (a handle turned in front of the body) is the widest possible
+    plateau[angles == 180.0] = 0.979
+    assert turn_spread(angles, plateau, 0.98) == 180.0
+    assert turn_spread(angles, np.zeros_like(angles), 0.98) == 0.0

@@ -309,12 +309,17 @@ def test_spin_check_finds_the_turn_the_outline_fits(toy_record, frame) -> None:
     info = out.summary()["spin"]
     assert info["tried"]["kept"] and info["tried"]["iou"] >= info["iou"] + pipe.settings.spin_gain
     assert out.info["from"].startswith("pnp+spin")
+    assert 0.0 <= info["spread_deg"] <= 180.0  # measured from the kept turn
     # the box is symmetric in shape under a half turn about that axis: either is the outline's
     err = min(_rot_err(out.T_cam_obj[:3, :3], T[:3, :3]), _rot_err(out.T_cam_obj[:3, :3], T[:3, :3] @ _half_turn(toy_record, 2)[:3, :3]))
     assert err < 8.0
     right = pipe.refiner.refine(ci, crop.K, cm, T)
     kept = pipe._check_spin(ci, crop.K, cm, right)
     assert kept is right and not kept.info["spin"].get("tried", {}).get("kept", False)
+    # the toy box's outline under a half turn about z is its own: the spread says so
+    assert kept.info["spin"]["spread_deg"] == 180.0
+    q = pipe._quality(ci, crop.K, cm, kept)
+    assert q["spin_spread_deg"] == 180.0 and "silhouette_iou" in q
     with pytest.raises(ConfigError, match="spin_step_deg"):
         PosePipeline(toy_record, "full", overrides=["pipeline.spin_step_deg=180"])
 
