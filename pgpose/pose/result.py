@@ -27,8 +27,9 @@ class PoseResult:
             without a mask or a pose); ``relit``, where the flip check scored it, the share of
             the crop's appearance the render cannot explain under any directional light;
             ``spin_spread_deg``, for an object with a spin axis (a mug), the largest turn about
-            it whose outline fits the mask as well as the pose's (0: the outline fixes the
-            turn; 60-180: a hidden handle, the turn is a guess).
+            it whose outline fits the mask as well as the pose's, scored by the spin search
+            before the mask round (0: the outline fixes the turn; 45-180: a hidden handle, the
+            turn is the correspondences' guess).
     """
 
     T_cam_obj: np.ndarray | None
