@@ -2,27 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "recon.py"
-
 
 @pytest.fixture(scope="module")
-def recon():
-    spec = importlib.util.spec_from_file_location("bench_recon", _PATH)
-    mod = importlib.util.module_from_spec(spec)
-    path = list(sys.path)
-    try:
-        spec.loader.exec_module(mod)  # the script puts benchmarks/ on sys.path for its helpers
-    finally:
-        sys.path[:] = path
-    return mod
+def recon(benchmark_module):
+    return benchmark_module("recon")
 
 
 def _row(recon, seed: int, obj: str, config: str, depth: float) -> dict:

@@ -1,0 +1,135 @@
+"""Outline ambiguity of objects with a spin axis: the test frames no silhouette can settle.
+
+For every object whose record has a spin axis (a mug: a surface of revolution but for its
+handle; see :mod:`pgpose.initializers.spin`) and every test frame, the true pose is turned about
+the axis in ``--step`` degree steps. Each turn is scored as the pose pipeline's spin search
+scores it (silhouette IoU with the frame's own mask in the working crop, at the best image shift
+up to ``pipeline.spin_shift_px``) and by ADD against the truth. A frame is *ambiguous* where a
+turn that fails ADD(S)@0.1d fits the mask within ``--tolerance`` IoU of the best right turn: the
+outline alone cannot tell them apart (typically the handle hidden behind the body). With
+``--journal`` (the ``journal.jsonl`` of a ``pgpose eval`` run on the same data) the table also
+says how many wrong and right refined poses lie on ambiguous frames.
+
+Usage::
+
+    python benchmarks/spin_ambiguity.py --data DIR --store STORE [--journal J] [--step 5]
+        [--tolerance 0.005] [--frames 0] [--out OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import markdown_table, write_results  # noqa: E402
+
+
+def frame_turns(pipe: Any, scorer: Any, frame: Any, pts: np.ndarray, diameter: float, step: float,
+                symmetric: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(angles, ious, errors)`` of the true pose turned about the spin axis by every multiple
+    of ``step`` degrees (errors: ADD, or ADD-S for a symmetric object, over the diameter)."""
+    from pgpose.eval.metrics import add, adi
+    from pgpose.initializers.spin import aligned_iou
+    from pgpose.pose.crop import cut, mask_bbox
+
+    mask = frame.mask().astype(bool)
+    crop = pipe.crop_for(frame.K, mask_bbox(mask))
+    cm = cut(mask, crop)
+    Tg = np.asarray(frame.T_cam_obj, np.float64)
+    metric = adi if symmetric else add
+    angles = np.arange(0.0, 360.0, step)
+    ious, errs = [], []
+    for a in angles:
+        iou, T = aligned_iou(scorer, Tg @ pipe.spin.turn(float(a)), crop.K, cm, int(pipe.settings.spin_shift_px))
+        ious.append(iou)
+        errs.append(metric(T[:3, :3], T[:3, 3], Tg[:3, :3], Tg[:3, 3], pts) / diameter)
+    return angles, np.asarray(ious), np.asarray(errs)
+
+
+def ambiguity(angles: np.ndarray, ious: np.ndarray, errs: np.ndarray, tolerance: float) -> tuple[bool, float]:
+    """Whether a failing turn fits within ``tolerance`` of the best right one, and the largest such
+    turn (degrees from the truth, 0-180; 0 when none)."""
+    right = errs < 0.1
+    if not right.any():
+        return False, 0.0
+    wrong_fit = ~right & (ious >= ious[right].max() - tolerance)
+    if not wrong_fit.any():
+        return False, 0.0
+    return True, float(np.abs((angles[wrong_fit] + 180.0) % 360.0 - 180.0).max())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, required=True, help="dataset root (OnePose layout) with the test sequences")
+    ap.add_argument("--store", type=Path, required=True, help="record store holding the objects' records")
+    ap.add_argument("--journal", type=Path, help="journal.jsonl of a pgpose eval run on the same data")
+    ap.add_argument("--step", type=float, default=5.0, help="turn step in degrees")
+    ap.add_argument("--tolerance", type=float, default=0.005, help="IoU within which two turns fit alike")
+    ap.add_argument("--frames", type=int, default=0, help="at most this many frames per test sequence (0: all)")
+    ap.add_argument("--out", type=Path, default=Path("bench-out/spin_ambiguity"))
+    args = ap.parse_args()
+
+    from rich.console import Console
+    from rich.progress import track
+    from rich.table import Table
+
+    from pgpose.data.onepose import read_dataset
+    from pgpose.eval.runner import frame_subset, model_points
+    from pgpose.initializers.verify import SilhouetteScorer
+    from pgpose.pose import PosePipeline
+    from pgpose.record import RecordStore
+
+    store = RecordStore(args.store)
+    refined: dict[tuple[str, str, int], bool] = {}
+    if args.journal is not None:
+        for line in args.journal.read_text().splitlines():
+            r = json.loads(line)
+            if r.get("refined") is not None:
+                refined[(r["object"], r["sequence"], int(r["frame"]))] = bool(r["refined"]["adds_0.1d"])
+    rows: list[dict[str, Any]] = []
+    table_rows = []
+    for obj in read_dataset(args.data):
+        rec = store.load(obj.name)
+        pipe = PosePipeline(rec, "full", query_segmenter="dataset")
+        if pipe.spin is None:
+            Console(stderr=True).print(f"{obj.name}: no spin axis, skipped")
+            continue
+        scorer = SilhouetteScorer(size=pipe.working_size)
+        scorer.attach(rec.gaussians)
+        pts = model_points(obj)
+        frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), args.frames)]
+        obj_rows = []
+        for seq, fr in track(frames, description=f"{obj.name}: turning the true poses"):
+            angles, ious, errs = frame_turns(pipe, scorer, fr, pts, obj.diameter, args.step, obj.symmetric)
+            amb, widest = ambiguity(angles, ious, errs, args.tolerance)
+            row = {"object": obj.name, "sequence": seq.name, "frame": fr.index, "ambiguous": amb,
+                   "widest_wrong_turn_deg": widest, "right_turns_deg": float(args.step * (errs < 0.1).sum()),
+                   "refined_right": refined.get((obj.name, seq.name, fr.index))}
+            obj_rows.append(row)
+        rows += obj_rows
+        amb_rows = [r for r in obj_rows if r["ambiguous"]]
+        judged = [r for r in obj_rows if r["refined_right"] is not None]
+        wrong = [r for r in judged if not r["refined_right"]]
+        table_rows.append([obj.name, len(obj_rows), len(amb_rows),
+                           f"{len([r for r in wrong if r['ambiguous']])} / {len(wrong)}" if judged else "-",
+                           f"{len([r for r in judged if r['refined_right'] and r['ambiguous']])}" if judged else "-"])
+    header = ["object", "frames", "ambiguous frames", "wrong refined poses on ambiguous frames / all wrong",
+              "right refined poses on ambiguous frames"]
+    table = Table(title=f"outline ambiguity about the spin axis (step {args.step:g} deg, IoU tolerance {args.tolerance:g})")
+    for h in header:
+        table.add_column(h)
+    for r in table_rows:
+        table.add_row(*map(str, r))
+    Console().print(table)
+    write_results(args.out, "spin_ambiguity", rows, markdown_table(header, table_rows))
+    print(f"results in {args.out}/spin_ambiguity.{{json,csv,md}}")
+
+
+if __name__ == "__main__":
+    main()
