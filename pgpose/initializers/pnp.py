@@ -32,7 +32,9 @@ The silhouette cannot tell a pose from its near-symmetric turns (a carton end ov
 the correspondences can. So the hypotheses (the preferred pose, the other one, and, with
 ``flip_hypotheses``, the preferred pose turned by each near-symmetry of the shape) are ranked
 by the share of correspondences they reproject within ``rank_threshold_px``
-(:mod:`pgpose.initializers.agreement`); the best is returned, the next ``hypotheses - 1`` go
+(:mod:`pgpose.initializers.agreement`) less ``rank_relit_weight`` times their relit score (the
+share of the crop's appearance the render at the pose cannot explain under any directional
+light: correspondences that agree on a wrong turn leave its shading unexplained); the best is returned, the next ``hypotheses - 1`` go
 along as its ``alternatives`` for the pipeline to refine, and ``info["hypotheses"]`` lists
 every score and pose (so an evaluation can tell a ranking that missed a right pose from
 hypotheses that were all wrong).
@@ -113,6 +115,11 @@ class PnPConfig:
     rank_threshold_px: float = cfg_field(6.0, "reprojection error (px of the working crop) under which a pose explains a "
                                               "correspondence when ranking the hypotheses (4 / 6 / 10 px gave 60.8 % refined "
                                               "on the ablation objects, held-out 51.7 / 52.5 / 54.2 %)")
+    rank_relit_weight: float = cfg_field(1.0, "the ranking score is the agreement minus this times the pose's relit "
+                                              "score (the share of the crop's appearance its render cannot explain "
+                                              "under any directional light; 0: agreement alone; 1: initial ADD(S) "
+                                              "70.8 -> 74.2 % on the default-profile ablation records, 70.8 -> 72.5 % "
+                                              "on the held-out ones, init 0.1 s slower)")
     flip_hypotheses: bool = cfg_field(True, "the preferred pose turned by each near-symmetry of the shape (found from "
                                              "points.ply, else the Gaussians' centres) joins the ranked hypotheses")
     flip_max_chamfer: float = cfg_field(0.05, "a near-symmetry maps the point cloud onto itself within this mean distance "
@@ -135,6 +142,8 @@ class PnPConfig:
                               f"< 1, got {self.contour_rounds}, {self.contour_weight} and {self.contour_alpha}")
         if self.rank_threshold_px <= 0:
             raise ConfigError(f"initializer 'pnp': rank_threshold_px must be > 0, got {self.rank_threshold_px}")
+        if self.rank_relit_weight < 0:
+            raise ConfigError(f"initializer 'pnp': rank_relit_weight must be >= 0, got {self.rank_relit_weight}")
 
 
 @registry.register("initializer", "pnp", config=PnPConfig)
@@ -149,7 +158,7 @@ class PnPInitializer:
         self.source: Any = None
         self.source_error: str | None = None
         self.retrieval = RetrievalInitializer(self.cfg.retrieval) if (self.cfg.fallback or self.cfg.select) else None
-        uses_scorer = self.cfg.select or self.cfg.fit_translation or self.cfg.contour_rounds > 0
+        uses_scorer = self.cfg.select or self.cfg.fit_translation or self.cfg.contour_rounds > 0 or self.cfg.rank_relit_weight > 0
         self.scorer = SilhouetteScorer(self.cfg.select_size) if uses_scorer else None
         self.center = np.zeros(3)
         self.flips: list[np.ndarray] = []
@@ -210,7 +219,7 @@ class PnPInitializer:
                 res, iou = self._fit(res, K, mask, corr)
                 pool = self._select(res, image, K, mask, iou)
                 self._contour(res, K, mask, corr, iou)
-                res = self._ranked(pool, corr, K)
+                res = self._ranked(pool, corr, K, image, mask)
                 res.seconds = time.perf_counter() - t0
                 return res
             reason = (f"{n_in} PnP inliers < min_inliers={self.cfg.min_inliers} "
@@ -220,7 +229,7 @@ class PnPInitializer:
             return InitResult(None, self.name, status=f"pnp failed: {reason}", seconds=time.perf_counter() - t0, info=info)
         ret = self.retrieval.initialize(image, K, mask)
         ret.info = {**info, **ret.info}
-        res = self._ranked([ret], corr, K) if ret.T_cam_obj is not None else ret
+        res = self._ranked([ret], corr, K, image, mask) if ret.T_cam_obj is not None else ret
         res.fallback = reason
         res.seconds = time.perf_counter() - t0
         return res
@@ -264,11 +273,13 @@ class PnPInitializer:
         if kept:
             res.T_cam_obj = T
 
-    def _ranked(self, pool: list[InitResult], corr: Any, K: np.ndarray) -> InitResult:
+    def _ranked(self, pool: list[InitResult], corr: Any, K: np.ndarray, image: np.ndarray | None = None,
+                mask: np.ndarray | None = None) -> InitResult:
         """The best of ``pool``, its preferred pose's near-symmetric turns and the alternatives its
         members came with (the retrieval runner-ups), ranked by
-        :func:`~pgpose.initializers.agreement.correspondence_agreement` (ties, and every pose
-        when there are no correspondences, keep the pool's order); the next ``hypotheses - 1``
+        :func:`~pgpose.initializers.agreement.correspondence_agreement` less ``rank_relit_weight``
+        times the relit score against ``image`` and ``mask`` where both are given (ties, and every
+        pose when there are no correspondences, keep the pool's order); the next ``hypotheses - 1``
         become its ``alternatives``."""
         first = pool[0]
         runners_up = [a for p in pool for a in p.alternatives if a.T_cam_obj is not None]  # e.g. retrieval.alternatives
@@ -276,15 +287,22 @@ class PnPInitializer:
                 *runners_up]
         for p in pool:
             p.alternatives = []
+        relits: list[float | None] = [None] * len(pool)
         if self.cfg.rank and corr is not None and len(corr) > 0:
             order, scores = rank_by_agreement([p.T_cam_obj for p in pool], K, corr.pts2d, corr.pts3d, corr.weights,
                                               self.cfg.rank_threshold_px)
+            w = self.cfg.rank_relit_weight
+            if w > 0 and self.scorer is not None and image is not None and mask is not None and mask.any():
+                relits = [self.scorer.relit(p.T_cam_obj, K, image, mask) for p in pool]
+                key = [a - w * float(r) for a, r in zip(scores, relits)]
+                order = sorted(range(len(pool)), key=lambda i: -key[i])  # sorted() is stable
         else:
             order, scores = list(range(len(pool))), [None] * len(pool)
         best = pool[order[0]]
         best.alternatives = [pool[i] for i in order[1:self.cfg.hypotheses]]
         ranking = [{"pose": p.name, "agreement": None if a is None else round(a, 4),
-                    "T_cam_obj": np.round(p.T_cam_obj, 6).tolist()} for p, a in zip(pool, scores)]
+                    **({} if r is None else {"relit": round(r, 4)}),
+                    "T_cam_obj": np.round(p.T_cam_obj, 6).tolist()} for p, a, r in zip(pool, scores, relits)]
         best.info = {**first.info, **best.info, "hypotheses": [ranking[i] for i in order]}
         if corr is not None and len(corr) > 0:
             w = np.ones(len(corr)) if corr.weights is None else np.asarray(corr.weights, np.float64)

@@ -369,3 +369,25 @@ def test_pnp_contour_fit_corrects_shrunk_correspondences(toy_record) -> None:
         if rounds:
             assert res.info["contour_fit"]["kept"]
     assert errs[3] < 0.5 * errs[0]
+
+
+def test_ranking_weighs_in_the_relit_score(toy_record) -> None:
+    """Correspondences that all agree on a wrong view win on agreement alone; with the relit
+    score weighed in, the pose whose render explains the crop's shading ranks first."""
+    img, mask, K, T = query_view(toy_record, 5, 0.0)
+    T_wrong = T.copy()
+    T_wrong[:3, :3] = look_at(np.array([0.0, 0.0, 0.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]))[:3, :3]
+    T_wrong[0, 3] += 0.03
+    cfg = dict(features="sift", min_inliers=6, fit_translation=False, contour_rounds=0, flip_hypotheses=False)
+    ranks = {}
+    for w in (0.0, 5.0):
+        init = PnPInitializer(PnPConfig(**cfg, rank_relit_weight=w))
+        init.attach(toy_record)
+        init.source = _wrong_source(toy_record, K, T_wrong)
+        res = init.initialize(img, K, mask)
+        ranks[w] = [(r["pose"], r.get("relit")) for r in res.info["hypotheses"]]
+    assert [p for p, _ in ranks[0.0]] == ["pnp", "retrieval"] and all(r is None for _, r in ranks[0.0])
+    (first, r_first), (second, r_second) = ranks[5.0]
+    assert first == "retrieval" and second == "pnp" and r_first < r_second
+    with pytest.raises(ConfigError, match="rank_relit_weight"):
+        PnPConfig(rank_relit_weight=-1.0).check()
