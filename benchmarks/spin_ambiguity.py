@@ -35,21 +35,19 @@ def frame_turns(pipe: Any, scorer: Any, frame: Any, pts: np.ndarray, diameter: f
     """``(angles, ious, errors)`` of the true pose turned about the spin axis by every multiple
     of ``step`` degrees (errors: ADD, or ADD-S for a symmetric object, over the diameter)."""
     from pgpose.eval.metrics import add, adi
-    from pgpose.initializers.spin import aligned_iou
+    from pgpose.initializers.spin import aligned_iou, score_turns
     from pgpose.pose.crop import cut, mask_bbox
 
     mask = frame.mask().astype(bool)
     crop = pipe.crop_for(frame.K, mask_bbox(mask))
     cm = cut(mask, crop)
     Tg = np.asarray(frame.T_cam_obj, np.float64)
+    reach = int(pipe.settings.spin_shift_px)
+    base, angles, ious, poses = score_turns(scorer, pipe.spin, Tg, crop.K, cm, step, reach)
+    poses = [aligned_iou(scorer, Tg, crop.K, cm, reach)[1], *poses]
     metric = adi if symmetric else add
-    angles = np.arange(0.0, 360.0, step)
-    ious, errs = [], []
-    for a in angles:
-        iou, T = aligned_iou(scorer, Tg @ pipe.spin.turn(float(a)), crop.K, cm, int(pipe.settings.spin_shift_px))
-        ious.append(iou)
-        errs.append(metric(T[:3, :3], T[:3, 3], Tg[:3, :3], Tg[:3, 3], pts) / diameter)
-    return angles, np.asarray(ious), np.asarray(errs)
+    errs = [metric(T[:3, :3], T[:3, 3], Tg[:3, :3], Tg[:3, 3], pts) / diameter for T in poses]
+    return np.append(0.0, angles), np.append(base, ious), np.asarray(errs)
 
 
 def ambiguity(angles: np.ndarray, ious: np.ndarray, errs: np.ndarray, tolerance: float) -> tuple[bool, float]:

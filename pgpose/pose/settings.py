@@ -9,7 +9,7 @@ rounds and the flip check) is configured here, and the settings travel with the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from pgpose.config import cfg_field
 from pgpose.correspondences.learned.segmenter import LearnedSegmenterConfig
@@ -92,9 +92,7 @@ class PipelineConfig:
                               f"got {self.hypothesis_stage!r}")
         if self.mask_rounds < 0:
             raise ConfigError(f"pipeline: mask_rounds must be >= 0, got {self.mask_rounds}")
-        spin = {name: getattr(self, name) for name in ("spin_step_deg", "spin_shift_px", "spin_min_turn_deg",
-                                                       "spin_margin", "spin_gain", "spin_relit_margin",
-                                                       "spin_min_chamfer", "spin_max_chamfer", "spin_spread_iou")}
+        spin = {f.name: getattr(self, f.name) for f in fields(self) if f.name.startswith("spin_")}
         bad = {k: v for k, v in spin.items() if v < 0}
         if bad or self.spin_step_deg >= 180:
             raise ConfigError(f"pipeline: need 0 <= spin_step_deg < 180 and every spin_* setting >= 0, got "
