@@ -73,7 +73,8 @@ def stage_progress(console: Console | None = None, transient: bool = False) -> I
             if step < total and now - last[0] < 0.1:
                 return
             last[0] = now
-            info = " ".join(f"{k}={v:.4g}" for k, v in logs.items() if k in ("loss", "photo", "plane", "gaussians", "points", "acc"))
+            info = " ".join(f"{k}={v:.4g}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in logs.items()
+                            if k in ("loss", "photo", "plane", "gaussians", "points", "acc", "reused"))
             progress.update(tasks[stage], completed=step, total=total, info=info)
 
         yield callback

@@ -24,19 +24,23 @@ def build(
     Interrupted builds (Ctrl-C, a kill) leave no partial record; running the same command
     again continues from the last checkpoint.
     """
-    from pgpose.build import apply_profile, build_object, record_key
+    from pgpose.build import apply_profile, build_object, fit_key, record_key, reusable_fit
     from pgpose.correspondences.learned.stage import early_stop_note
 
     obj = find_object(data, object_name)
     st = open_store(store)
     resolved, stage_cfgs = apply_profile(variant, profile, set_)
-    key = record_key(resolved, stage_cfgs)
+    key = record_key(resolved, stage_cfgs, seed)
     if st.exists(obj.name, key) and not force:
         err_console.print(f"[green]record exists[/] {st.path_for(obj.name, key)} (use --force to rebuild)")
         return
     resumed = st.checkpoint_dir(obj.name, key).names()
     if resumed:
         err_console.print(f"[yellow]resuming[/] from checkpoints: {', '.join(resumed)}")
+    lender = None if force or "fit" in resumed else reusable_fit(st, obj.name, fit_key(obj, resolved, seed), exclude=key)
+    if lender:
+        err_console.print(f"[green]fit reused[/] from record {lender} (same representation, segmenter, seed and data; "
+                          f"--force fits again)")
     err_console.print(f"building [bold]{obj.name}[/] ({len(obj.reference.frames)} reference frames) variant={variant} profile={profile} seed={seed}")
     with stage_progress() as cb:
         rec = build_object(obj, variant, store=st, seed=seed, profile=profile, overrides=set_, progress=cb, force=force)

@@ -11,7 +11,10 @@ Stages, each resumable (its result is checkpointed in the store until the record
 
 Records are keyed by the object name and a hash of everything that shapes them (the
 representation and segmenter configs, the build profile and the stage configs), so variants that
-share a representation reuse one record.
+share a representation reuse one record. A record whose stage configs differ (say
+``--set corrnet.iterations=2000``) is a new record, but its fit is taken from a record in the
+store that has the same *fit key* (:func:`fit_key`: representation and segmenter configs, seed,
+reference data and pgpose version), so tuning a stage does not fit the Gaussians again.
 """
 
 from __future__ import annotations
@@ -31,8 +34,9 @@ import torch
 from pgpose import config as _config
 from pgpose import registry
 from pgpose.config import cfg_field
-from pgpose.errors import ConfigError
+from pgpose.errors import ConfigError, RecordError
 from pgpose.record import Checkpoints, ObjectRecord, RecordMeta, RecordStore
+from pgpose.record.record import read_meta
 from pgpose.representations.base import Progress
 from pgpose.representations.gaussians import GaussianModel
 from pgpose.representations.planes import PlaneSet
@@ -182,14 +186,60 @@ def apply_profile(variant: str, profile: str, overrides: list[str] | tuple[str, 
     return resolved, cfgs
 
 
-def record_key(variant: ResolvedVariant, stage_configs: dict[str, Any]) -> str:
-    """Store key of the record a variant needs: hash of representation, segmenter and stages."""
+def record_key(variant: ResolvedVariant, stage_configs: dict[str, Any], seed: int = 0) -> str:
+    """Store key of the record a variant needs: hash of representation, segmenter and stages,
+    with ``-s<seed>`` appended for a seed other than 0 (seed-0 keys read as before seeds were
+    part of the key).
+
+    Example: ``pgs-ed7f9c5ec5`` (seed 0), ``pgs-ed7f9c5ec5-s1`` (seed 1).
+    """
     payload = {
         "repr": variant.slot_key("representation", "segmenter"),
         "stages": {k: (_config.to_dict(v) if v is not None else None) for k, v in sorted(stage_configs.items())},
     }
     digest = hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:10]
-    return f"{variant.components['representation']}-{digest}"
+    suffix = f"-s{int(seed)}" if seed else ""
+    return f"{variant.components['representation']}-{digest}{suffix}"
+
+
+def fit_key(obj: ObjectData, variant: ResolvedVariant, seed: int) -> str:
+    """Hash of everything the fit depends on: the representation and segmenter configs, the
+    seed, the reference data (folder, frame count, poses and intrinsics) and the pgpose version.
+
+    Two builds with the same fit key produce the same Gaussians and planes, so a record with it
+    can lend its fit to a build that differs only in its stages (:func:`reusable_fit`).
+    """
+    from pgpose.record.record import pgpose_version
+
+    frames = obj.reference.frames
+    cams = np.concatenate([np.stack([np.asarray(f.T_cam_obj, np.float64).reshape(4, 4) for f in frames]).ravel(),
+                           np.stack([np.asarray(f.K, np.float64) for f in frames]).ravel()]) if frames else np.zeros(0)
+    payload = {
+        "repr": variant.slot_key("representation", "segmenter"),
+        "seed": int(seed),
+        "source": str(Path(obj.path).resolve()),
+        "frames": len(frames),
+        "cameras": hashlib.sha256(np.round(cams, 9).tobytes()).hexdigest(),
+        "version": pgpose_version(),
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def reusable_fit(store: RecordStore, object_name: str, fkey: str, exclude: str | None = None) -> str | None:
+    """Key of a committed record of ``object_name`` whose fit has the fit key ``fkey`` (the most
+    recent one), or None. Records that cannot be read, or that were built before fit keys were
+    stored, are skipped."""
+    found: list[tuple[str, str]] = []
+    for key in store.keys(object_name):
+        if key == exclude:
+            continue
+        try:
+            meta = read_meta(store.path_for(object_name, key))
+        except RecordError:
+            continue
+        if meta.info.get("fit_key") == fkey:
+            found.append((meta.created, key))
+    return max(found)[1] if found else None
 
 
 def segment_references(obj: ObjectData, variant: ResolvedVariant) -> list[np.ndarray]:
@@ -226,14 +276,15 @@ def build_object(
         profile: build profile (:data:`PROFILES`).
         overrides: extra ``slot.field=value`` / ``stage.field=value`` overrides.
         progress: ``(stage, step, total, logs)`` callback.
-        force: rebuild even when the record exists.
+        force: rebuild even when the record exists, and fit the Gaussians again instead of
+            taking them from a record with the same fit key (:func:`reusable_fit`).
 
     Returns:
         The committed record.
     """
     resolved, stage_cfgs = apply_profile(variant, profile, overrides)
     name = obj.name
-    key = record_key(resolved, stage_cfgs)
+    key = record_key(resolved, stage_cfgs, seed)
     if store.exists(name, key) and not force:
         return store.load(name, key)
     ck: Checkpoints = store.checkpoint_dir(name, key)
@@ -263,12 +314,26 @@ def build_object(
     view_size = max(rep_cfg.train_size, min(view_size, max(masks[0].shape)))
     views = _views_at(obj, masks, view_size)
     rep = resolved.build("representation")
-    if ck.has_checkpoint("fit"):
+    fkey = fit_key(obj, resolved, seed)
+    lender = None if force or ck.has_checkpoint("fit") else reusable_fit(store, name, fkey, exclude=key)
+    if lender is not None:
+        t0 = time.perf_counter()
+        src = store.load(name, lender)
+        gaussians, planes, fit_stats = src.gaussians, src.planes, dict(src.meta.info.get("fit", {}))
+        timings["fit"] = time.perf_counter() - t0
+        ck.save_checkpoint("fit", {
+            "gaussians": gaussians.tensors(), "planes": planes.to_json() if planes is not None else None,
+            "stats": fit_stats, "timings": dict(timings), "lender": lender,
+        })
+        if progress:
+            progress("fit", 1, 1, {"reused": lender})
+    elif ck.has_checkpoint("fit"):
         st = ck.load_checkpoint("fit", weights_only=False)
         gaussians = GaussianModel(**st["gaussians"])
         planes = PlaneSet.from_json(st["planes"]) if st["planes"] else None
         fit_stats = st["stats"]
         timings.update(st["timings"])
+        lender = st.get("lender")
     else:
         fit = timed("fit", lambda: rep.fit(views, obj.box3d, obj.diameter, seed, progress, ck))
         gaussians, planes, fit_stats = fit.gaussians, fit.planes, fit.stats
@@ -322,6 +387,8 @@ def build_object(
         info={
             "profile": profile,
             "fit": fit_stats,
+            "fit_key": fkey,
+            "fit_reused_from": lender,
             "points": len(points),
             "reference_frames": len(obj.reference.frames),
             "image_size": list(ref.image().shape[1::-1]),
@@ -331,4 +398,5 @@ def build_object(
     return store.write(name, key, meta, gaussians, points, planes, extras)
 
 
-__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage", "record_key", "stages"]
+__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage", "fit_key",
+           "record_key", "reusable_fit", "stages"]

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pgpose.build import PROFILES, apply_profile, build_object, record_key
+from pgpose.build import PROFILES, apply_profile, build_object, fit_key, record_key, reusable_fit
 from pgpose.data.onepose import read_object
 from pgpose.errors import ConfigError
 from pgpose.record import RecordStore
@@ -49,6 +49,21 @@ def test_variants_sharing_a_representation_share_the_record(tiny_object):
     assert record_key(a, sa) == record_key(b, sb)
     assert record_key(a, sa) != record_key(c, sc)
     assert record_key(*apply_profile("full", "default")) != record_key(a, sa)
+
+
+def test_the_seed_is_part_of_the_record_key(tiny_object, tiny_overrides, tmp_path):
+    """`--seed 1` builds its own record instead of returning seed 0's (and `eval --seeds N` repeats
+    the build); seed-0 keys are the keys of records built before the seed was in the key."""
+    resolved, stage_cfgs = apply_profile("full", "quick")
+    k0 = record_key(resolved, stage_cfgs)
+    assert record_key(resolved, stage_cfgs, 0) == k0 and record_key(resolved, stage_cfgs, 3) == f"{k0}-s3"
+    obj = read_object(tiny_object)
+    store = RecordStore(tmp_path)
+    a = build_object(obj, "no-planar", store=store, seed=0, profile="quick", overrides=tiny_overrides("no-planar"))
+    b = build_object(obj, "no-planar", store=store, seed=1, profile="quick", overrides=tiny_overrides("no-planar"))
+    assert (a.meta.seed, b.meta.seed) == (0, 1) and b.meta.key == f"{a.meta.key}-s1"
+    assert b.meta.checksums["gaussians.ply"] != a.meta.checksums["gaussians.ply"]
+    assert sorted(store.keys(obj.name)) == sorted([a.meta.key, b.meta.key])
 
 
 def test_profile_and_override_errors():
@@ -112,3 +127,44 @@ def test_same_seed_gives_the_same_record(tiny_object, tiny_overrides, tmp_path):
         else:
             assert b.meta.checksums[name] == digest, name
     assert "corrnet.pt" in a.meta.checksums and "gaussians.ply" in a.meta.checksums
+
+
+def test_a_stage_change_reuses_the_fit_of_a_record_with_the_same_fit_key(tiny_object, tiny_overrides, tmp_path,
+                                                                         monkeypatch):
+    """Changing only a build stage's config makes a new record whose Gaussians and planes come
+    from the store's record with the same fit key, the same ones a fresh fit gives; another seed
+    or representation has another fit key, and force fits again."""
+    from pgpose.representations.pgs import PlanarGS
+
+    obj = read_object(tiny_object)
+    store = RecordStore(tmp_path / "s")
+    over = tiny_overrides()
+    a = build_object(obj, "full", store=store, seed=0, profile="quick", overrides=over)
+    stage_change = [*over, "corrnet.iterations=3"]
+    fresh = build_object(obj, "full", store=RecordStore(tmp_path / "fresh"), seed=0, profile="quick",
+                         overrides=stage_change)
+    assert fresh.meta.info["fit_reused_from"] is None
+
+    fits = {"n": 0}
+    real_fit = PlanarGS.fit
+
+    def counting_fit(self, *args, **kwargs):
+        fits["n"] += 1
+        return real_fit(self, *args, **kwargs)
+
+    monkeypatch.setattr(PlanarGS, "fit", counting_fit)
+    b = build_object(obj, "full", store=store, seed=0, profile="quick", overrides=stage_change)
+    assert fits["n"] == 0 and b.meta.key != a.meta.key
+    assert b.meta.info["fit_reused_from"] == a.meta.key and b.meta.info["fit_key"] == a.meta.info["fit_key"]
+    for name in ("gaussians.ply", "planes.json", "points.ply"):
+        assert b.meta.checksums[name] == a.meta.checksums[name] == fresh.meta.checksums[name], name
+    assert b.meta.checksums["corrnet.pt"] != a.meta.checksums["corrnet.pt"]
+    assert b.meta.info["fit"] == a.meta.info["fit"]
+
+    resolved = apply_profile("full", "quick", stage_change)[0]
+    assert reusable_fit(store, obj.name, fit_key(obj, resolved, 0)) == b.meta.key  # the most recent lender
+    assert reusable_fit(store, obj.name, fit_key(obj, resolved, 1)) is None  # another seed: no lender
+    no_coplanarity = apply_profile("no-coplanarity", "quick", stage_change)[0]
+    assert fit_key(obj, no_coplanarity, 0) != fit_key(obj, resolved, 0)
+    again = build_object(obj, "full", store=store, seed=0, profile="quick", overrides=stage_change, force=True)
+    assert fits["n"] == 1 and again.meta.info["fit_reused_from"] is None
