@@ -17,7 +17,7 @@ def build(
     store: Path = typer.Option(None, "--store", help="Record store folder (default: $PGPOSE_STORE or the user cache)."),
     profile: str = typer.Option("default", "--profile", help="Build profile: quick or default."),
     set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE (variant slots or build stages)."),
-    force: bool = typer.Option(False, "--force", help="Rebuild even when a matching record exists."),
+    force: bool = typer.Option(False, "--force", help="Rebuild even when a matching record exists, and fit the Gaussians again instead of taking them from a record that differs only in its stages."),
 ) -> None:
     """Build (or reuse) the object record: segmentation, Gaussians, point cloud, templates.
 

@@ -9,9 +9,9 @@ Stages, each resumable (its result is checkpointed in the store until the record
    correspondence network, each adding files to the record;
 5. the record is written atomically to the store (:class:`pgpose.record.RecordStore`).
 
-Records are keyed by the object name and a hash of everything that shapes them (the
-representation and segmenter configs, the build profile and the stage configs), so variants that
-share a representation reuse one record. A record whose stage configs differ (say
+Records are keyed by the object name, a hash of everything that shapes them (the
+representation and segmenter configs, the build profile and the stage configs) and the seed, so
+variants that share a representation reuse one record. A record whose stage configs differ (say
 ``--set corrnet.iterations=2000``) is a new record, but its fit is taken from a record in the
 store that has the same *fit key* (:func:`fit_key`: representation and segmenter configs, seed,
 reference data and pgpose version), so tuning a stage does not fit the Gaussians again.
@@ -207,7 +207,9 @@ def fit_key(obj: ObjectData, variant: ResolvedVariant, seed: int) -> str:
     seed, the reference data (folder, frame count, poses and intrinsics) and the pgpose version.
 
     Two builds with the same fit key produce the same Gaussians and planes, so a record with it
-    can lend its fit to a build that differs only in its stages (:func:`reusable_fit`).
+    can lend its fit to a build that differs only in its stages (:func:`reusable_fit`). The
+    images and masks are not hashed (reading them all again would cost more than the check is
+    worth): after changing them in place, under the same folder and poses, build with ``force``.
     """
     from pgpose.record.record import pgpose_version
 
