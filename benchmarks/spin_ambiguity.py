@@ -53,13 +53,15 @@ def frame_turns(pipe: Any, scorer: Any, frame: Any, pts: np.ndarray, diameter: f
 def ambiguity(angles: np.ndarray, ious: np.ndarray, errs: np.ndarray, tolerance: float) -> tuple[bool, float]:
     """Whether a failing turn fits within ``tolerance`` of the best right one, and the largest such
     turn (degrees from the truth, 0-180; 0 when none)."""
+    from pgpose.initializers.spin import turn_spread
+
     right = errs < 0.1
     if not right.any():
         return False, 0.0
-    wrong_fit = ~right & (ious >= ious[right].max() - tolerance)
-    if not wrong_fit.any():
+    best_right = float(ious[right].max())
+    if not (ious[~right] >= best_right - tolerance).any():
         return False, 0.0
-    return True, float(np.abs((angles[wrong_fit] + 180.0) % 360.0 - 180.0).max())
+    return True, turn_spread(angles[~right], ious[~right], best_right, 0.0, tolerance)
 
 
 def main() -> None:

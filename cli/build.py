@@ -24,7 +24,7 @@ def build(
     Interrupted builds (Ctrl-C, a kill) leave no partial record; running the same command
     again continues from the last checkpoint.
     """
-    from pgpose.build import apply_profile, build_object, fit_key, record_key, reusable_fit
+    from pgpose.build import apply_profile, build_object, record_key
     from pgpose.correspondences.learned.stage import early_stop_note
 
     obj = find_object(data, object_name)
@@ -37,10 +37,6 @@ def build(
     resumed = st.checkpoint_dir(obj.name, key).names()
     if resumed:
         err_console.print(f"[yellow]resuming[/] from checkpoints: {', '.join(resumed)}")
-    lender = None if force or "fit" in resumed else reusable_fit(st, obj.name, fit_key(obj, resolved, seed), exclude=key)
-    if lender:
-        err_console.print(f"[green]fit reused[/] from record {lender} (same representation, segmenter, seed and data; "
-                          f"--force fits again)")
     err_console.print(f"building [bold]{obj.name}[/] ({len(obj.reference.frames)} reference frames) variant={variant} profile={profile} seed={seed}")
     with stage_progress() as cb:
         rec = build_object(obj, variant, store=st, seed=seed, profile=profile, overrides=set_, progress=cb, force=force)
@@ -51,6 +47,10 @@ def build(
         t.add_row(k, f"{v:.1f}")
     t.add_row("[bold]total", f"[bold]{sum(rec.meta.timings.values()):.1f}")
     err_console.print(t)
+    lender = rec.meta.info.get("fit_reused_from")
+    if lender:
+        err_console.print(f"[green]fit reused[/] from record {lender} (same representation, segmenter, seed and data; "
+                          f"--force fits again)")
     err_console.print(f"gaussians: {rec.gaussians.num}  points: {len(rec.points) if rec.points is not None else 0}  "
                       f"planes: {len(rec.planes) if rec.planes is not None else 0}")
     note = early_stop_note(rec.path)

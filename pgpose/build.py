@@ -36,7 +36,7 @@ from pgpose import registry
 from pgpose.config import cfg_field
 from pgpose.errors import ConfigError, RecordError
 from pgpose.record import Checkpoints, ObjectRecord, RecordMeta, RecordStore
-from pgpose.record.record import read_meta
+from pgpose.record.record import pgpose_version, read_meta
 from pgpose.representations.base import Progress
 from pgpose.representations.gaussians import GaussianModel
 from pgpose.representations.planes import PlaneSet
@@ -211,11 +211,9 @@ def fit_key(obj: ObjectData, variant: ResolvedVariant, seed: int) -> str:
     images and masks are not hashed (reading them all again would cost more than the check is
     worth): after changing them in place, under the same folder and poses, build with ``force``.
     """
-    from pgpose.record.record import pgpose_version
-
     frames = obj.reference.frames
     cams = np.concatenate([np.stack([np.asarray(f.T_cam_obj, np.float64).reshape(4, 4) for f in frames]).ravel(),
-                           np.stack([np.asarray(f.K, np.float64) for f in frames]).ravel()]) if frames else np.zeros(0)
+                           np.stack([np.asarray(f.K, np.float64) for f in frames]).ravel()])
     payload = {
         "repr": variant.slot_key("representation", "segmenter"),
         "seed": int(seed),
@@ -322,11 +320,7 @@ def build_object(
         t0 = time.perf_counter()
         src = store.load(name, lender)
         gaussians, planes, fit_stats = src.gaussians, src.planes, dict(src.meta.info.get("fit", {}))
-        timings["fit"] = time.perf_counter() - t0
-        ck.save_checkpoint("fit", {
-            "gaussians": gaussians.tensors(), "planes": planes.to_json() if planes is not None else None,
-            "stats": fit_stats, "timings": dict(timings), "lender": lender,
-        })
+        timings["fit"] = time.perf_counter() - t0  # no checkpoint: a resumed build finds the lender again
         if progress:
             progress("fit", 1, 1, {"reused": lender})
     elif ck.has_checkpoint("fit"):
@@ -335,7 +329,6 @@ def build_object(
         planes = PlaneSet.from_json(st["planes"]) if st["planes"] else None
         fit_stats = st["stats"]
         timings.update(st["timings"])
-        lender = st.get("lender")
     else:
         fit = timed("fit", lambda: rep.fit(views, obj.box3d, obj.diameter, seed, progress, ck))
         gaussians, planes, fit_stats = fit.gaussians, fit.planes, fit.stats
