@@ -129,6 +129,18 @@ def bop_csv(rows: Sequence[dict[str, Any]], object_ids: dict[str, int], seed: in
     return buf.getvalue()
 
 
+def _save_figure(fig: Any, path: Path) -> None:
+    """Save a matplotlib figure as PNG atomically and close it."""
+    import matplotlib.pyplot as plt
+
+    from pgpose.record.atomic import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: Path, title: str) -> list[Path]:
     """ADD(S) accuracy-threshold curves and per-object bars as PNG."""
     import matplotlib
@@ -151,8 +163,7 @@ def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: P
     ax.legend()
     fig.tight_layout()
     paths.append(out / "adds_curve.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    _save_figure(fig, paths[-1])
 
     objs = list(summary["objects"])
     fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(objs) + 2), 4))
@@ -168,8 +179,7 @@ def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: P
     ax.legend()
     fig.tight_layout()
     paths.append(out / "per_object.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    _save_figure(fig, paths[-1])
     return paths
 
 

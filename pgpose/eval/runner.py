@@ -8,11 +8,14 @@ among the initialiser's ranked hypotheses (``init_best``) and among the refined 
 (``refined_best``; the runners-up as they were after the refiner's coarse stages), which says
 how much a better choice between the hypotheses could gain. Per-frame results are appended to a
 JSON-lines journal in the output folder as they are produced, so an interrupted evaluation
-continues where it stopped; with the same seeds the numbers are reproduced exactly.
+continues where it stopped; with the same seeds the numbers are reproduced exactly. A row is
+keyed by the frame and a digest of the run's settings (:func:`run_digest`), so a run with other
+settings into the same folder does not take an earlier run's rows for its own.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -22,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from pgpose.errors import ConfigError
 from pgpose.eval.metrics import pose_errors
 from pgpose.eval.workers import FrameJob, FramePool, estimate_frame
 from pgpose.record import RecordStore
@@ -33,6 +37,8 @@ RATE_KEYS = ("adds_0.1d", "1cm1deg", "3cm3deg", "5cm5deg", "proj2d_5px")
 #: (``init_best``) and among the refined ones (``refined_best``): the rates a perfect choice
 #: between them would reach.
 BEST_TAGS = ("init_best", "refined_best")
+#: Where the query masks come from: the record's learned segmenter or the test sequences' own.
+QUERY_MASKS = ("learned", "dataset")
 
 
 @dataclass
@@ -60,6 +66,14 @@ class EvalSettings:
     max_frames: int = 0
     overlays: int = 4
     workers: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.seeds:
+            raise ConfigError("evaluation: at least one seed is needed (--seeds N with N >= 1)")
+        if self.query_masks not in QUERY_MASKS:
+            raise ConfigError(f"evaluation: query masks {self.query_masks!r} unknown; expected one of {list(QUERY_MASKS)}")
+        if self.max_frames < 0:
+            raise ConfigError(f"evaluation: max_frames must be >= 0 (0: all), got {self.max_frames}")
 
 
 def model_points(obj: ObjectData, n: int = 2000, seed: int = 0) -> np.ndarray:
@@ -137,7 +151,8 @@ def evaluate_object(
     pts = model_points(obj)
     frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), settings.max_frames)]
     with_overlay = set(frame_subset(len(frames), settings.overlays)) if overlay_dir is not None and settings.overlays > 0 else set()
-    keys = [f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}" for seq, fr in frames]
+    digest = run_digest(resolved.to_dict(), rec.path.name, settings.query_masks)
+    keys = [f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}|{digest}" for seq, fr in frames]
     rows: dict[int, dict[str, Any]] = {k: journal.done[key] for k, key in enumerate(keys) if key in journal.done}
     todo = [k for k in range(len(frames)) if k not in rows]
 
@@ -182,6 +197,19 @@ def evaluate_object(
             finish(k, estimate_frame(pipe, frames[k][1], settings.query_masks))
     return [rows[k] for k in range(len(frames))], {"object": obj.name, "seed": seed, "record": str(rec.path),
                                                    "build_s": build_s, "build_timings": dict(rec.meta.timings)}
+
+
+def run_digest(resolved: dict[str, Any], record_key: str, query_masks: str) -> str:
+    """Ten hex digits naming what shapes a frame's estimate, for the journal's keys.
+
+    A journal row is reused only by a run with the same resolved variant (every slot's config,
+    ``--set`` overrides included), the same record (its key names the profile's stage settings
+    and the seed) and the same query masks, so a run with other settings into the same output
+    folder estimates its frames instead of reporting the earlier run's.
+    """
+    blob = json.dumps({"variant": resolved, "record": record_key, "query_masks": query_masks}, sort_keys=True,
+                      default=str)
+    return hashlib.sha1(blob.encode()).hexdigest()[:10]
 
 
 def _errors(errs: dict[str, Any]) -> dict[str, float | bool]:

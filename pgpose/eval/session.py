@@ -22,13 +22,31 @@ def select_objects(root: Path, names: list[str] | None) -> list:
         DataError: a requested name is not there (the available ones are listed).
     """
     objs = [read_object(p) for p in find_objects(root)]
-    if not names:
-        return objs
-    known = {o.name: o for o in objs} | {o.path.name: o for o in objs}
-    missing = [n for n in names if n not in known]
-    if missing:
-        raise DataError(root, f"no object(s) {missing}; available: {', '.join(o.name for o in objs)}")
-    return [known[n] for n in names]
+    if names:
+        known = {o.name: o for o in objs} | {o.path.name: o for o in objs}
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise DataError(root, f"no object(s) {missing}; available: {', '.join(o.name for o in objs)}")
+        objs = [known[n] for n in names]
+    for o in objs:
+        if not o.tests:
+            raise DataError(o.path, f"no test sequence to evaluate; expected '{o.name}-2/' beside '{o.name}-1/'")
+        for seq in o.tests:
+            unposed = [f.index for f in seq.frames if f.T_cam_obj is None]
+            if unposed:
+                raise DataError(seq.path / "poses_ba", f"test frames {unposed[:5]}{' ...' if len(unposed) > 5 else ''} "
+                                f"have no ground-truth pose ({unposed[0]}.txt); evaluation scores every test frame "
+                                "against its pose (`pgpose pose` estimates frames without one)")
+    return objs
+
+
+def object_ids(objs: list) -> dict[str, int]:
+    """BOP object ids: the number in each object folder's name (``0002-bottle-bottle`` -> 2),
+    so an object keeps its id whichever objects a run selects; else its position (from 1)."""
+    ids = {o.name: int(o.object_id) for o in objs if str(o.object_id).isdigit()}
+    if len(set(ids.values())) == len(objs):
+        return ids
+    return {o.name: i + 1 for i, o in enumerate(objs)}
 
 
 def run_eval(
@@ -50,6 +68,8 @@ def run_eval(
     """
     from pgpose.build import apply_profile
 
+    if out.exists() and not out.is_dir():
+        raise DataError(out, "the output folder is a file; give --out a folder")
     objs = select_objects(root, objects)
     resolved, _ = apply_profile(settings.variant, settings.profile, settings.overrides)
     journal = Journal(out / "journal.jsonl")
@@ -64,10 +84,9 @@ def run_eval(
                 rows += r
                 builds.append(b)
     summary = summarize(rows)
-    object_ids = {o.name: i + 1 for i, o in enumerate(objs)}
     settings_d = {"variant": settings.variant, "overrides": settings.overrides, "seeds": settings.seeds,
                   "profile": settings.profile, "query_masks": settings.query_masks, "max_frames": settings.max_frames, "overlays": settings.overlays,
                   "workers": workers,
                   "data": str(root)}
-    paths = write_eval(out, rows, summary, builds, resolved.to_dict(), settings_d, object_ids)
+    paths = write_eval(out, rows, summary, builds, resolved.to_dict(), settings_d, object_ids(objs))
     return {"summary": summary, "rows": rows, "builds": builds, "paths": paths}

@@ -50,8 +50,8 @@ def estimate_frame(pipe: Any, frame: Frame, query_masks: str) -> dict[str, Any]:
         ``{"status", "T_init", "T_est", "info"}`` with poses as nested lists (or None) and
         ``info`` holding the initializer, refiner and timings summaries.
     """
-    mask = frame.mask() if query_masks == "dataset" else None
     try:
+        mask = frame.mask() if query_masks == "dataset" else None
         res = pipe.estimate(frame.image(), frame.K, mask=mask)
         status, T_init, T_est = res.status, res.T_init, res.T_cam_obj
         info = {"initializer": res.initializer, "refiner": res.refiner, "timings": res.timings,

@@ -29,8 +29,19 @@ def test_eval_writes_every_report(tiny_object, tiny_overrides, tmp_path, capsys)
     assert "init_best/adds_0.1d" in res["summary"]["average"]
     assert "best hypothesis" in (out / "results.md").read_text()
     with open(out / "bop.csv") as f:
-        head = next(csv.reader(f))
+        reader = csv.reader(f)
+        head, rows = next(reader), list(reader)
     assert head == ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
+    assert all(r[2] == str(int(tiny_object.name.split("-")[0])) for r in rows)  # the folder's id
+    # the same command again estimates nothing; other settings into the same folder estimate again
+    journal = out / "journal.jsonl"
+    n = len(journal.read_text().splitlines())
+    for extra, lines in (([], n), (["--set", "pipeline.mask_rounds=0"], 2 * n)):
+        rc = main(["eval", "--data", str(tiny_object.parent), "--profile", "quick", "--store", str(tmp_path / "store"),
+                   "--out", str(out), "--workers", "1", *_overrides(tiny_overrides), *extra])
+        assert rc in (0, None) and len(journal.read_text().splitlines()) == lines
+    res = json.loads((out / "results.json").read_text())
+    assert len(res["frames"]) == n and res["settings"]["overrides"][-1] == "pipeline.mask_rounds=0"
 
 
 def test_ablate_rows_share_the_record(tiny_object, tiny_overrides, tmp_path, capsys):

@@ -131,3 +131,37 @@ def test_best_hypothesis_rows_where_every_frame_has_them() -> None:
     assert "| full init, best hypothesis |" in md and "| full refined, best hypothesis |" in md
     table = list(csv.DictReader(io.StringIO(rows_csv(rows))))
     assert table[0]["init_best_hypothesis"] == "1" and table[3]["init_best_adds"] == ""
+
+
+def test_eval_settings_are_checked_before_any_work() -> None:
+    from pgpose.errors import ConfigError
+    from pgpose.eval.runner import EvalSettings
+
+    with pytest.raises(ConfigError, match="at least one seed"):
+        EvalSettings(seeds=[])
+    with pytest.raises(ConfigError, match="'datset' unknown"):
+        EvalSettings(query_masks="datset")
+
+
+def test_the_journal_key_names_the_settings() -> None:
+    """A run with other settings into the same folder does not take the earlier run's rows."""
+    from pgpose.eval.runner import run_digest
+    from pgpose.variants import resolve
+
+    a = resolve("full").to_dict()
+    b = resolve("full", ["pipeline.mask_rounds=0"]).to_dict()
+    base = run_digest(a, "pgs-0123456789", "learned")
+    assert base == run_digest(resolve("full").to_dict(), "pgs-0123456789", "learned")
+    assert len({base, run_digest(b, "pgs-0123456789", "learned"), run_digest(a, "pgs-0123456789-s1", "learned"),
+                run_digest(a, "pgs-0123456789", "dataset")}) == 4
+
+
+def test_bop_object_ids_come_from_the_folder_names(tmp_path) -> None:
+    from types import SimpleNamespace
+
+    from pgpose.eval.session import object_ids
+
+    objs = [SimpleNamespace(name="mug", object_id="0003"), SimpleNamespace(name="box", object_id="0001")]
+    assert object_ids(objs) == {"mug": 3, "box": 1}
+    assert object_ids([SimpleNamespace(name="a", object_id="x"), SimpleNamespace(name="b", object_id="y")]) == \
+        {"a": 1, "b": 2}

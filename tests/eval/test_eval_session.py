@@ -1,0 +1,40 @@
+"""What `run_eval` checks about its objects before it builds anything."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from pgpose.errors import DataError
+from pgpose.eval.session import select_objects
+
+
+def test_a_test_frame_without_its_pose_is_named_before_any_build(tiny_object, tmp_path) -> None:
+    root = tmp_path / "data"
+    obj = shutil.copytree(tiny_object, root / tiny_object.name)
+    seq = next(p for p in obj.iterdir() if p.name.endswith("-2"))
+    (seq / "poses_ba" / "1.txt").unlink()
+    with pytest.raises(DataError, match=r"test frames \[1\] have no ground-truth pose") as e:
+        select_objects(root, None)
+    assert e.value.path == seq / "poses_ba"
+
+
+def test_an_object_without_test_sequences_is_named(tiny_object, tmp_path) -> None:
+    root = tmp_path / "data"
+    obj = shutil.copytree(tiny_object, root / tiny_object.name)
+    for p in obj.iterdir():
+        if p.name.endswith("-2"):
+            shutil.rmtree(p)
+    with pytest.raises(DataError, match="no test sequence"):
+        select_objects(root, None)
+
+
+def test_an_output_folder_that_is_a_file_is_refused(tiny_object, tmp_path) -> None:
+    from pgpose.eval.runner import EvalSettings
+    from pgpose.eval.session import run_eval
+    from pgpose.record import RecordStore
+
+    (tmp_path / "out").write_text("")
+    with pytest.raises(DataError, match="output folder is a file"):
+        run_eval(tiny_object.parent, EvalSettings(profile="quick"), RecordStore(tmp_path / "s"), tmp_path / "out")
