@@ -24,7 +24,7 @@ def build(
     Interrupted builds (Ctrl-C, a kill) leave no partial record; running the same command
     again continues from the last checkpoint.
     """
-    from pgpose.build import apply_profile, build_object, record_key
+    from pgpose.build import apply_profile, build_object, check_same_reference, record_key
     from pgpose.correspondences.learned.stage import early_stop_note
 
     obj = find_object(data, object_name)
@@ -32,6 +32,7 @@ def build(
     resolved, stage_cfgs = apply_profile(variant, profile, set_)
     key = record_key(resolved, stage_cfgs, seed)
     if st.exists(obj.name, key) and not force:
+        check_same_reference(st, obj, key)
         err_console.print(f"[green]record exists[/] {st.path_for(obj.name, key)} (use --force to rebuild)")
         return
     resumed = st.checkpoint_dir(obj.name, key).names()

@@ -34,7 +34,7 @@ import torch
 from pgpose import config as _config
 from pgpose import registry
 from pgpose.config import cfg_field
-from pgpose.errors import ConfigError, RecordError
+from pgpose.errors import ConfigError, DataError, RecordError
 from pgpose.record import Checkpoints, ObjectRecord, RecordMeta, RecordStore
 from pgpose.record.record import pgpose_version, read_meta
 from pgpose.representations.base import Progress
@@ -211,18 +211,57 @@ def fit_key(obj: ObjectData, variant: ResolvedVariant, seed: int) -> str:
     images and masks are not hashed (reading them all again would cost more than the check is
     worth): after changing them in place, under the same folder and poses, build with ``force``.
     """
-    frames = obj.reference.frames
-    cams = np.concatenate([np.stack([np.asarray(f.T_cam_obj, np.float64).reshape(4, 4) for f in frames]).ravel(),
-                           np.stack([np.asarray(f.K, np.float64) for f in frames]).ravel()])
     payload = {
         "repr": variant.slot_key("representation", "segmenter"),
         "seed": int(seed),
         "source": str(Path(obj.path).resolve()),
-        "frames": len(frames),
-        "cameras": hashlib.sha256(np.round(cams, 9).tobytes()).hexdigest(),
+        "frames": len(obj.reference.frames),
+        "cameras": _camera_digest(obj),
         "version": pgpose_version(),
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _camera_digest(obj: ObjectData) -> str:
+    frames = obj.reference.frames
+    cams = np.concatenate([np.stack([np.asarray(f.T_cam_obj, np.float64).reshape(4, 4) for f in frames]).ravel(),
+                           np.stack([np.asarray(f.K, np.float64) for f in frames]).ravel()])
+    return hashlib.sha256(np.round(cams, 9).tobytes()).hexdigest()
+
+
+def reference_digest(obj: ObjectData) -> str:
+    """16 hex digits of the reference sequence's frame count, poses and intrinsics (not its folder).
+
+    Stored in ``meta.json`` (``info.reference_digest``) so that a record found under the key a
+    build asks for is used only for the reference data it was built from: two datasets may hold
+    objects of the same name (every ``pgpose synth`` root has its ``box``), and the record key
+    hashes configs, not data. Moving the data to another folder keeps the digest.
+    """
+    payload = {"frames": len(obj.reference.frames), "cameras": _camera_digest(obj)}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def check_same_reference(store: RecordStore, obj: ObjectData, key: str, digest: str | None = None) -> None:
+    """Raise when the store's record ``obj.name/key`` was built from other reference data than
+    ``obj``'s (:func:`reference_digest`; ``digest`` when already computed). Records written
+    before the digest was stored, and records that cannot be read, pass.
+
+    Raises:
+        DataError: the record's reference digest differs (what to do is in the message).
+    """
+    digest = digest or reference_digest(obj)
+    try:
+        meta = read_meta(store.path_for(obj.name, key))
+    except RecordError:
+        return  # store.load reports what is wrong with it
+    theirs = meta.info.get("reference_digest")
+    if theirs is not None and theirs != digest:
+        raise DataError(
+            store.path_for(obj.name, key),
+            f"this record of {obj.name!r} was built from other reference data "
+            f"({meta.source}, {meta.info.get('reference_frames', '?')} frames) than {obj.path} "
+            f"({len(obj.reference.frames)} frames, other poses or intrinsics); keep each dataset's records apart "
+            "with --store DIR, or rebuild this one with --force (pgpose build)")
 
 
 def reusable_fit(store: RecordStore, object_name: str, fkey: str, exclude: str | None = None) -> str | None:
@@ -285,9 +324,15 @@ def build_object(
     resolved, stage_cfgs = apply_profile(variant, profile, overrides)
     name = obj.name
     key = record_key(resolved, stage_cfgs, seed)
+    ref_digest = reference_digest(obj)
     if store.exists(name, key) and not force:
+        check_same_reference(store, obj, key, ref_digest)
         return store.load(name, key)
     ck: Checkpoints = store.checkpoint_dir(name, key)
+    if ck.has_checkpoint("reference") and ck.load_checkpoint("reference", weights_only=False) != ref_digest:
+        ck.clear()  # an interrupted build of another dataset's object of this name: start afresh
+    if not ck.has_checkpoint("reference"):
+        ck.save_checkpoint("reference", ref_digest)
     timings: dict[str, float] = {}
     torch.manual_seed(seed)
 
@@ -383,6 +428,7 @@ def build_object(
             "profile": profile,
             "fit": fit_stats,
             "fit_key": fkey,
+            "reference_digest": ref_digest,
             "fit_reused_from": lender,
             "points": len(points),
             "reference_frames": len(obj.reference.frames),
@@ -393,5 +439,6 @@ def build_object(
     return store.write(name, key, meta, gaussians, points, planes, extras)
 
 
-__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage", "fit_key",
-           "record_key", "reusable_fit", "stages"]
+__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage",
+           "check_same_reference", "fit_key",
+           "record_key", "reference_digest", "reusable_fit", "stages"]

@@ -168,3 +168,27 @@ def test_a_stage_change_reuses_the_fit_of_a_record_with_the_same_fit_key(tiny_ob
     assert fit_key(obj, no_coplanarity, 0) != fit_key(obj, resolved, 0)
     again = build_object(obj, "full", store=store, seed=0, profile="quick", overrides=stage_change, force=True)
     assert fits["n"] == 1 and again.meta.info["fit_reused_from"] is None
+
+
+def test_a_record_is_not_reused_for_other_reference_data_of_the_same_name(tiny_object, tiny_overrides, tmp_path):
+    """Every synthetic root has its `box`: the record key hashes configs, so the record found
+    under it must also have been built from these reference frames (a moved folder still is)."""
+    import shutil
+
+    from pgpose.data.synth import generate
+    from pgpose.errors import DataError
+
+    store = RecordStore(tmp_path / "s")
+    a = build_object(read_object(tiny_object), "no-planar", store=store, profile="quick",
+                     overrides=tiny_overrides("no-planar"))
+    moved = shutil.copytree(tiny_object, tmp_path / "moved" / tiny_object.name)
+    assert build_object(read_object(moved), "no-planar", store=store, profile="quick",
+                        overrides=tiny_overrides("no-planar")).meta.checksums == a.meta.checksums
+    other = generate(tmp_path / "other", 1, seed=4, frames_ref=10, frames_test=1, size=64, shapes=["box"],
+                     progress=False, workers=1)[0]
+    obj = read_object(other)
+    assert obj.name == read_object(tiny_object).name
+    with pytest.raises(DataError, match="built from other reference data"):
+        build_object(obj, "no-planar", store=store, profile="quick", overrides=tiny_overrides("no-planar"))
+    b = build_object(obj, "no-planar", store=store, profile="quick", overrides=tiny_overrides("no-planar"), force=True)
+    assert b.meta.info["reference_digest"] != a.meta.info["reference_digest"]
