@@ -93,7 +93,7 @@ class Camera:
 
 
 def read_image(path: Path) -> np.ndarray:
-    """Read an image file as (H, W, 3) uint8 RGB.
+    """Read an image file as (H, W, 3) uint8 RGB, its pixels as stored (no EXIF rotation).
 
     Raises:
         DataError: the file is missing or not a readable image.
@@ -103,14 +103,19 @@ def read_image(path: Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "image file not found")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    # The stored pixels, as intrinsics and masks refer to them: a JPEG's EXIF orientation is not applied.
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     if img is None:
         raise DataError(path, "not a readable image (expected PNG or JPEG)")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 def read_mask(path: Path) -> np.ndarray:
-    """Read a mask image as (H, W) bool (non-zero is foreground).
+    """Read a mask image as (H, W) bool.
+
+    Foreground is every pixel above half the mask's largest value, so 0/255 and 0/1 label
+    masks, 8- and 16-bit, read alike (a soft 0-255 mask is cut at 127.5); a colour mask is read
+    by its brightest channel (an alpha channel is ignored).
 
     Raises:
         DataError: the file is missing or not a readable image.
@@ -120,10 +125,13 @@ def read_mask(path: Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "mask file not found")
-    m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    m = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if m is None:
         raise DataError(path, "not a readable mask image (expected a PNG)")
-    return m > 127
+    if m.ndim == 3:
+        m = m[..., :3].max(axis=2)
+    top = float(m.max()) if m.size else 0.0
+    return m > (top / 2.0 if top > 1 else 0)
 
 
 @dataclass

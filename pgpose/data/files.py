@@ -90,7 +90,7 @@ def image_size(path: Path) -> tuple[int, int]:
     try:
         size = path.stat().st_size
         with open(path, "rb") as f:
-            head = f.read(64 * 1024 if path.suffix.lower() in (".jpg", ".jpeg") else 24)
+            head = f.read(24)
             f.seek(max(0, size - 12))
             tail = f.read()
     except FileNotFoundError:
@@ -105,23 +105,39 @@ def image_size(path: Path) -> tuple[int, int]:
     if head.startswith(b"\xff\xd8"):
         if not tail.rstrip(b"\x00").endswith(b"\xff\xd9"):
             raise DataError(path, "not a readable JPEG (truncated: no end-of-image marker)")
-        return _jpeg_size(path, head)
+        return _jpeg_size(path)
     raise DataError(path, "not a readable image (expected a PNG or JPEG file)")
 
 
-def _jpeg_size(path: Path, head: bytes) -> tuple[int, int]:
-    """Walk JPEG markers up to the first start-of-frame and read its size."""
-    i = 2
-    while i + 9 < len(head):
-        if head[i] != 0xFF:
-            break
-        marker = head[i + 1]
-        seg_len = struct.unpack(">H", head[i + 2 : i + 4])[0]
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            h, w = struct.unpack(">HH", head[i + 5 : i + 9])
-            return int(w), int(h)
-        i += 2 + seg_len
-    raise DataError(path, "not a readable JPEG (no frame header in the first 64 KiB)")
+def _jpeg_size(path: Path) -> tuple[int, int]:
+    """Walk the JPEG's marker segments from the start of the file to its first start-of-frame
+    and read the size there (segments are skipped by seeking, so large EXIF or XMP blocks before
+    it cost nothing). The size is that of the stored pixels, before any EXIF orientation, as
+    :func:`pgpose.types.read_image` reads them."""
+    with open(path, "rb") as f:
+        f.seek(2)
+        while f.read(1) == b"\xff":
+            m = f.read(1)
+            while m == b"\xff":  # fill bytes before a marker
+                m = f.read(1)
+            if not m:
+                break
+            marker = m[0]
+            if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
+                continue
+            if marker in (0xD9, 0xDA):  # end of image, or scan data before any frame header
+                break
+            raw = f.read(2)
+            if len(raw) < 2 or (seg_len := struct.unpack(">H", raw)[0]) < 2:
+                break
+            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+                sof = f.read(5)
+                if len(sof) < 5:
+                    break
+                h, w = struct.unpack(">HH", sof[1:5])
+                return int(w), int(h)
+            f.seek(seg_len - 2, 1)
+    raise DataError(path, "not a readable JPEG (no frame header before the image data)")
 
 
 def decode_ok(path: Path) -> bool:

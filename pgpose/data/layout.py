@@ -93,15 +93,36 @@ def sequence_dirs(obj_dir: Path) -> list[Path]:
     return [p for _, _, p in sorted(found)]
 
 
-def frame_files(folder: Path, suffixes: tuple[str, ...]) -> dict[int, Path]:
-    """Files ``{i}<suffix>`` of a folder keyed by their integer index (other names are ignored)."""
+def frame_files(folder: Path, suffixes: tuple[str, ...], problems: list[DataError] | None = None) -> dict[int, Path]:
+    """Files ``{i}<suffix>`` of a folder keyed by their integer index (other names are ignored).
+
+    Zero-padded names (``0001.png``) count as their index. Two files of one index (``1.png``
+    and ``01.png``, or ``1.png`` and ``1.jpg``) are an error: raised, or, with ``problems``
+    given, appended to it and the first name in sort order kept.
+
+    Raises:
+        DataError: two files have the same index and ``problems`` is None.
+    """
     out: dict[int, Path] = {}
     if not folder.is_dir():
         return out
-    for p in folder.iterdir():
+    for p in sorted(folder.iterdir()):
         if p.suffix.lower() in suffixes and p.stem.isdigit():
-            out[int(p.stem)] = p
+            i = int(p.stem)
+            if i in out:
+                err = DataError(folder, f"{out[i].name} and {p.name} are both frame {i}; keep one of them")
+                if problems is None:
+                    raise err
+                problems.append(err)
+                continue
+            out[i] = p
     return dict(sorted(out.items()))
+
+
+def frame_file(files: dict[int, Path], folder: Path, index: int, suffix: str = ".txt") -> Path:
+    """The file of frame ``index`` among ``files`` (from :func:`frame_files`), else the path it
+    would have unpadded (``folder/{index}{suffix}``), which the caller reports as missing."""
+    return files.get(index, folder / f"{index}{suffix}")
 
 
 def parse_intrinsics(path: Path) -> np.ndarray:

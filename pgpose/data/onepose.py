@@ -157,24 +157,27 @@ def read_sequence(seq_dir: Path) -> Sequence:
     """Read one sequence folder.
 
     Frames are the indices of ``color/``; each needs ``intrin_ba/{i}.txt``; ``poses_ba``,
-    ``reproj_box``, ``mask`` and ``color_full`` are used where present.
+    ``reproj_box``, ``mask`` and ``color_full`` are used where present. Names may be
+    zero-padded (``0001.png`` with ``0001.txt`` or ``1.txt``).
 
     Returns:
         The sequence with frames sorted by index.
 
     Raises:
-        DataError: a frame lacks its K, a matrix has the wrong shape, or a pose or K is invalid.
+        DataError: a frame lacks its K, a matrix has the wrong shape, a pose or K is invalid,
+            or two files of a folder are the same frame (``1.png`` and ``01.png``).
     """
     colors = layout.frame_files(seq_dir / layout.COLOR_DIR, layout.IMAGE_SUFFIXES)
     if not colors:
         raise DataError(seq_dir / layout.COLOR_DIR, "no frames found; expected images named {i}.png")
     masks = layout.frame_files(seq_dir / layout.MASK_DIR, layout.IMAGE_SUFFIXES)
     fulls = layout.frame_files(seq_dir / layout.FULL_DIR, layout.IMAGE_SUFFIXES)
+    texts = {d: layout.frame_files(seq_dir / d, (".txt",)) for d in (layout.INTRIN_DIR, layout.POSES_DIR,
+                                                                      layout.REPROJ_DIR)}
     frames = []
     for i, color in colors.items():
-        k_path = seq_dir / layout.INTRIN_DIR / f"{i}.txt"
-        pose_path = seq_dir / layout.POSES_DIR / f"{i}.txt"
-        box_path = seq_dir / layout.REPROJ_DIR / f"{i}.txt"
+        k_path, pose_path, box_path = (layout.frame_file(texts[d], seq_dir / d, i)
+                                       for d in (layout.INTRIN_DIR, layout.POSES_DIR, layout.REPROJ_DIR))
         K = checked_K(layout.load_matrix(k_path, (3, 3)), k_path)
         T = checked_pose(layout.load_matrix(pose_path, (4, 4)), pose_path) if pose_path.is_file() else None
         box = layout.load_matrix(box_path, (8, 2)) if box_path.is_file() else None

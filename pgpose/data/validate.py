@@ -126,13 +126,13 @@ def _check_object(obj_dir: Path, problems: list[DataError], full_decode: bool) -
 
 def _check_sequence(seq: Path, problems: list[DataError], full_decode: bool) -> tuple[int, int, int]:
     """Check one sequence; returns (frames, frames with mask, frames with full frame)."""
-    color = layout.frame_files(seq / layout.COLOR_DIR, layout.IMAGE_SUFFIXES)
+    color = layout.frame_files(seq / layout.COLOR_DIR, layout.IMAGE_SUFFIXES, problems)
     if not color:
         problems.append(DataError(seq / layout.COLOR_DIR, "no frames; expected colour images named {i}.png"))
-    intrin = layout.frame_files(seq / layout.INTRIN_DIR, (".txt",))
-    poses = layout.frame_files(seq / layout.POSES_DIR, (".txt",))
+    intrin = layout.frame_files(seq / layout.INTRIN_DIR, (".txt",), problems)
+    poses = layout.frame_files(seq / layout.POSES_DIR, (".txt",), problems)
     optional = {
-        d: layout.frame_files(seq / d, suffixes)
+        d: layout.frame_files(seq / d, suffixes, problems)
         for d, suffixes in (
             (layout.MASK_DIR, layout.IMAGE_SUFFIXES),
             (layout.REPROJ_DIR, (".txt",)),

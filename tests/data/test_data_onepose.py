@@ -98,3 +98,67 @@ def test_writer_checks_shapes(tmp_path: Path) -> None:
         write_frame(tmp_path, 0, img, np.eye(3), np.eye(4), np.zeros((4, 2)))
     with pytest.raises(ShapeError, match="mask"):
         write_frame(tmp_path, 0, img, np.eye(3), np.eye(4), np.zeros((8, 2)), mask=np.zeros((4, 4)))
+
+
+def _rename_padded(seq: Path, folders: tuple[str, ...]) -> None:
+    for d in folders:
+        for p in sorted((seq / d).iterdir()):
+            if p.stem.isdigit():
+                p.rename(p.with_name(f"{int(p.stem):04d}{p.suffix}"))
+
+
+def test_zero_padded_frame_names_read_like_plain_ones(tiny_object: Path) -> None:
+    """``color/0001.png`` goes with ``intrin_ba/0001.txt`` (or an unpadded ``1.txt``)."""
+    before = read_object(tiny_object)
+    masks = [f.mask() for f in before.reference.frames]
+    seq = tiny_object / "cube-1"
+    _rename_padded(seq, ("color", "mask", "color_full", "intrin_ba", "poses_ba"))  # reproj_box stays unpadded
+    after = read_object(tiny_object)
+    assert len(after.reference.frames) == len(before.reference.frames)
+    for a, b, m in zip(before.reference.frames, after.reference.frames, masks):
+        assert a.index == b.index and b.image_path.name == f"{a.index:04d}.png"
+        np.testing.assert_array_equal(a.K, b.K)
+        np.testing.assert_array_equal(a.T_cam_obj, b.T_cam_obj)
+        np.testing.assert_array_equal(a.reproj_box, b.reproj_box)
+        np.testing.assert_array_equal(m, b.mask())
+
+
+def test_two_files_of_one_frame_are_an_error(tiny_object: Path) -> None:
+    color = tiny_object / "cube-1" / "color"
+    (color / "01.png").write_bytes((color / "1.png").read_bytes())
+    with pytest.raises(DataError, match=r"1\.png and 01\.png are both frame 1|01\.png and 1\.png are both frame 1"):
+        read_object(tiny_object)
+
+
+@pytest.mark.parametrize("kind", ["0/1 labels", "16-bit", "colour", "soft 0-255"])
+def test_masks_of_every_common_encoding_read_alike(tmp_path: Path, kind: str) -> None:
+    import cv2
+
+    from pgpose.types import read_mask
+
+    truth = np.zeros((12, 10), bool)
+    truth[3:9, 2:7] = True
+    img = {
+        "0/1 labels": truth.astype(np.uint8),
+        "16-bit": truth.astype(np.uint16) * 65535,
+        "colour": np.stack([np.zeros_like(truth), truth, np.zeros_like(truth)], -1).astype(np.uint8) * 200,
+        "soft 0-255": np.where(truth, 220, 30).astype(np.uint8),
+    }[kind]
+    cv2.imwrite(str(tmp_path / "m.png"), img)
+    np.testing.assert_array_equal(read_mask(tmp_path / "m.png"), truth)
+
+
+def test_jpeg_size_is_read_past_a_large_metadata_block(tmp_path: Path) -> None:
+    """A camera JPEG whose EXIF / XMP segments fill more than the first 64 KiB before its frame header."""
+    import cv2
+
+    from pgpose.data.files import image_size
+
+    ok, buf = cv2.imencode(".jpg", np.full((30, 50, 3), 128, np.uint8))
+    data = buf.tobytes()
+    app = b"".join(b"\xff\xe1" + (65535).to_bytes(2, "big") + bytes(65533) for _ in range(2))  # two 64 KiB APP1 blocks
+    (tmp_path / "big.jpg").write_bytes(data[:2] + app + data[2:])
+    assert image_size(tmp_path / "big.jpg") == (50, 30)
+    (tmp_path / "nohdr.jpg").write_bytes(data[:2] + app + b"\xff\xd9")
+    with pytest.raises(DataError, match="no frame header"):
+        image_size(tmp_path / "nohdr.jpg")

@@ -100,3 +100,18 @@ def test_missing_folder_reported_once(tiny_object: Path) -> None:
 def test_missing_root(tmp_path: Path) -> None:
     report = check_dataset(tmp_path / "nope")
     assert not report.ok and "not found" in str(report.problems[0])
+
+
+def test_two_files_of_one_frame_are_reported(tiny_object: Path) -> None:
+    color = tiny_object / SEQ / "color"
+    (color / "00.png").write_bytes((color / "0.png").read_bytes())
+    report = check_dataset(tiny_object.parent)
+    assert any(p.path == color and "both frame 0" in str(p) for p in report.problems), [str(p) for p in report.problems]
+
+
+def test_zero_padded_names_pass(tiny_object: Path) -> None:
+    seq = tiny_object / SEQ
+    for d in ("color", "intrin_ba", "poses_ba"):
+        for p in sorted((seq / d).iterdir()):
+            p.rename(p.with_name(f"{int(p.stem):04d}{p.suffix}"))
+    assert check_dataset(tiny_object.parent).ok
