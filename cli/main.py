@@ -1,8 +1,9 @@
 """Entry point of the ``pgpose`` command.
 
 Each sub-command lives in its own module of this package and exposes ``register(app)``. The
-:func:`main` wrapper turns every :class:`~pgpose.errors.PgposeError` into one line on stderr and
-exit code 2 (1 is reserved for "ran, but nothing could be estimated"), never a traceback.
+:func:`main` wrapper turns every :class:`~pgpose.errors.PgposeError`, and every ``OSError`` (a
+folder that cannot be written, a full disk), into one line on stderr and exit code 2 (1 is
+reserved for "ran, but nothing could be estimated"), never a traceback.
 """
 
 from __future__ import annotations
@@ -49,6 +50,12 @@ def main(argv: list[str] | None = None) -> int:
             return rv
     except PgposeError as e:
         typer.secho(f"error: {e}", fg="red", err=True)
+        return 2
+    except OSError as e:  # a folder that cannot be written, a full disk, a path that is a file
+        if os.environ.get("PGPOSE_DEBUG"):
+            raise
+        where = f"{e.filename}: " if e.filename else ""
+        typer.secho(f"error: {where}{e.strerror or e}", fg="red", err=True)
         return 2
     except KeyboardInterrupt:
         typer.secho("interrupted; re-run the same command to continue where it stopped", fg="yellow", err=True)

@@ -122,7 +122,9 @@ def pose(
 ) -> int:
     """Estimate the 6D pose of a built object in images.
 
-    Exit code 0 when at least one pose was estimated, 1 when none was, 2 for bad arguments.
+    Exit code 0 when at least one pose was estimated, 1 when none was, 2 for bad arguments
+    (also when no pose was estimated because every image was unreadable or lacked its K).
+    Without --json, failures are reported on stderr.
     """
     from pgpose.pose import PosePipeline, write_overlay
     from pgpose.types import read_image, read_mask
@@ -134,29 +136,39 @@ def pose(
     record, how = select_record(st, object_name, variant)
     err_console.print(how)
     K_all = None
+    ref_size = None
     if intrinsics is None:
         if record.meta.intrinsics is None:
             raise RecordError(record.path, "the record has no reference intrinsics; pass --intrinsics")
         K_all = np.asarray(record.meta.intrinsics)
+        ref_size = record.meta.info.get("image_size")
         err_console.print("[yellow]no --intrinsics: using the record's reference intrinsics for every image[/]")
     elif intrinsics.is_file():
         K_all = read_K(intrinsics)
     elif not intrinsics.is_dir():
         raise DataError(intrinsics, "intrinsics file or folder not found")
     seg = query_segmenter or ("dataset" if mask_dir is not None else "learned")
+    if seg == "dataset" and mask_dir is None:
+        raise typer.BadParameter("--segmenter dataset reads the masks of --mask-dir; give it", param_hint="--segmenter")
+    if seg != "dataset":
+        mask_dir = None  # the chosen segmenter segments; masks in --mask-dir are not used
     pipe = PosePipeline(record, variant or "full", query_segmenter=seg, overrides=set_)
     if pipe.locator.unavailable and mask_dir is None:
         err_console.print(f"[yellow]{pipe.locator.unavailable}[/]")
-    n_ok = 0
+    if out is not None and out.exists() and not out.is_dir():
+        raise DataError(out, "--out must be a folder for the overlays, and this is a file")
+    names = overlay_names(paths)
+    n_ok = n_input_errors = 0
     with _progress(len(paths)) as advance:
-        for p in paths:
-            row = _estimate_one(pipe, p, K_all, intrinsics, mask_dir, read_image, read_mask)
+        for p, name in zip(paths, names):
+            row = _estimate_one(pipe, p, K_all, ref_size, intrinsics, mask_dir, read_image, read_mask)
             if row["T_cam_obj"] is not None:
                 n_ok += 1
+            n_input_errors += bool(row.pop("_input_error", False))
             if out is not None and "_image" in row:
                 label = row["status"] if row["T_cam_obj"] is None else ""
                 T = None if row["T_cam_obj"] is None else np.asarray(row["T_cam_obj"])
-                write_overlay(out / f"{p.stem}.png", row["_image"], row["_K"], T, record.meta.box3d, label)
+                write_overlay(out / f"{name}.png", row["_image"], row["_K"], T, record.meta.box3d, label)
             row.pop("_image", None)
             row.pop("_K", None)
             if as_json:
@@ -166,18 +178,58 @@ def pose(
             advance()
     if n_ok == 0:
         err_console.print(f"[red]no pose could be estimated for any of {len(paths)} image(s)[/]")
-        return 1
+        return 2 if n_input_errors == len(paths) else 1
     err_console.print(f"estimated {n_ok}/{len(paths)} pose(s)")
     return 0
 
 
-def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, intrinsics: Path | None, mask_dir: Path | None,
-                  read_image: Any, read_mask: Any) -> dict[str, Any]:
+def overlay_names(paths: list[Path]) -> list[str]:
+    """File stems for the overlays of ``paths``, unique: the image's stem; where several images
+    share it, prefixed by as many of their parent folders as tell them apart (``box-2_0``,
+    ``box-3_0``), else with their suffix (``0_png``, ``0_jpg``), else numbered."""
+    out = [p.stem for p in paths]
+    groups: dict[str, list[int]] = {}
+    for i, stem in enumerate(out):
+        groups.setdefault(stem, []).append(i)
+    for idx in groups.values():
+        if len(idx) == 1:
+            continue
+        tries = [[_with_parents(paths[i], depth) for i in idx] for depth in (1, 2, 3)]
+        tries.append([f"{paths[i].stem}_{paths[i].suffix.lstrip('.').lower()}" for i in idx])
+        names = next((t for t in tries if len(set(t)) == len(t)), [f"{paths[i].stem}_{k + 1}" for k, i in enumerate(idx)])
+        for i, n in zip(idx, names):
+            out[i] = n
+    seen: set[str] = set()
+    for i, n in enumerate(out):  # a prefixed name that is another image's stem: number the later one
+        k = 1
+        while out[i] in seen:
+            k += 1
+            out[i] = f"{n}_{k}"
+        seen.add(out[i])
+    return out
+
+
+def _with_parents(path: Path, depth: int) -> str:
+    parents = path.resolve().parent.parts[1:][-depth:]
+    return "_".join([*parents, path.stem])
+
+
+def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, ref_size: list[int] | None,
+                  intrinsics: Path | None, mask_dir: Path | None, read_image: Any, read_mask: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"image": str(path), "T_cam_obj": None, "status": ""}
     try:
         image = read_image(path)
+        if K_all is not None and ref_size is not None and list(image.shape[1::-1]) != list(ref_size):
+            raise DataError(path, f"the image is {image.shape[1]}x{image.shape[0]} px, the record's reference "
+                                  f"frames {ref_size[0]}x{ref_size[1]}, so their intrinsics do not fit it; "
+                                  "pass --intrinsics")
         K = K_all if K_all is not None else read_K(intrinsics / f"{path.stem}.txt")
         mask = read_mask(mask_dir / f"{path.stem}.png") if mask_dir is not None else None
+    except DataError as e:
+        row["status"] = f"error: {e}"
+        row["_input_error"] = True
+        return row
+    try:
         res = pipe.estimate(image, K, mask)
     except PgposeError as e:
         row["status"] = f"error: {e}"
@@ -189,7 +241,7 @@ def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, intrinsics: P
 
 def _print_row(row: dict[str, Any]) -> None:
     if row["T_cam_obj"] is None:
-        typer.echo(f"{row['image']}: {row['status']}")
+        err_console.print(f"{row['image']}: {row['status']}", markup=False, highlight=False)
         return
     init, ref = row.get("initializer", {}), row.get("refiner", {})
     t = np.asarray(row["T_cam_obj"])[:3, 3]

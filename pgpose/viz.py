@@ -99,14 +99,25 @@ def image_grid(rows: Sequence[tuple[str, Sequence[np.ndarray]]], tile: int = 160
     return canvas
 
 
-def write_png(path, image: np.ndarray) -> None:
-    """Write an (H, W, 3) uint8 RGB image (or (H, W) grey) as PNG, creating the folder."""
+def write_png(path, image: np.ndarray):
+    """Write an (H, W, 3) uint8 RGB image (or (H, W) grey) as PNG atomically, creating the folder.
+
+    Returns:
+        The path written.
+
+    Raises:
+        OSError: the image cannot be encoded or the file cannot be written.
+    """
     from pathlib import Path
 
+    from pgpose.record.atomic import atomic_write_bytes
+
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
     im = np.asarray(image)
     if im.ndim == 3:
-        im = cv2.cvtColor(im, cv2.COLOR_RGB2BGR)
-    if not cv2.imwrite(str(p), im):
-        raise OSError(f"{p}: could not write PNG")
+        im = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", im)
+    if not ok:
+        raise OSError(0, "could not encode the image as PNG", str(p))
+    p.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write_bytes(p, buf.tobytes())

@@ -81,7 +81,6 @@ def write_overlay(path: str | Path, image: np.ndarray, K: np.ndarray, T_cam_obj:
     out = np.ascontiguousarray(out.copy())
     if label:
         cv2.putText(out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 0), 2, cv2.LINE_AA)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(out, cv2.COLOR_RGB2BGR))
-    return path
+    from pgpose.viz import write_png
+
+    return write_png(Path(path), out)

@@ -35,7 +35,14 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     (root / "intrinsics.txt").write_text(f"fx: {K[0, 0]}\nfy: {K[1, 1]}\ncx: {K[0, 2]}\ncy: {K[1, 2]}\n")
     (root / "bad_K.txt").write_text("1 0 0\n0 1 0\n")
     (root / "broken.png").write_bytes(b"not a png")
-    return {"root": root, "store": str(root / "store"), "imgs": imgs, "masks": masks, "kdir": kdir}
+    # a view at the record's own reference size and intrinsics (128 x 128), for runs without --intrinsics
+    ref = root / "ref"
+    ref.mkdir()
+    T = look_at(np.array([0.25, 0.1, 0.2]), np.zeros(3), np.array([0.0, 0, 1]))
+    img, m = render_view(rec.gaussians, rec.meta.intrinsics, T, 128, 128, background=np.full((128, 128, 3), 90, np.uint8))
+    cv2.imwrite(str(ref / "0.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(ref / "0_mask.png"), m.astype(np.uint8) * 255)
+    return {"root": root, "store": str(root / "store"), "imgs": imgs, "masks": masks, "kdir": kdir, "ref": ref}
 
 
 def _run(capsys, args: list[str]) -> tuple[int, list[dict], str]:
@@ -62,10 +69,47 @@ def test_json_output_and_intrinsics_forms(setup, capsys, kform) -> None:
 
 
 def test_overlays_and_default_intrinsics(setup, capsys, tmp_path) -> None:
-    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"],
-                                  "--mask-dir", str(setup["masks"]), "--out", str(tmp_path), *FAST])
-    assert rc == 0 and (tmp_path / "0.png").is_file()
+    masks = tmp_path / "masks"
+    masks.mkdir()
+    (masks / "0.png").write_bytes((setup["ref"] / "0_mask.png").read_bytes())
+    rc, rows, err = _run(capsys, [str(setup["ref"] / "0.png"), "--object", "toybox", "--store", setup["store"],
+                                  "--mask-dir", str(masks), "--out", str(tmp_path / "ov"), *FAST])
+    assert rc == 0 and (tmp_path / "ov" / "0.png").is_file()
     assert "reference intrinsics" in err
+
+
+def test_default_intrinsics_refuse_an_image_of_another_size(setup, capsys) -> None:
+    """The record's reference K describes its 128 x 128 frames, not a 160 x 128 image."""
+    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"],
+                                  "--json", "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 2 and rows[0]["T_cam_obj"] is None
+    assert "160x128" in rows[0]["status"] and "128x128" in rows[0]["status"] and "--intrinsics" in rows[0]["status"]
+
+
+def test_overlays_of_images_with_the_same_stem_do_not_overwrite_each_other(setup, capsys, tmp_path) -> None:
+    from pgpose.cli.pose import overlay_names
+
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "0.png").write_bytes((setup["imgs"] / "0.png").read_bytes())
+    rc, rows, _ = _run(capsys, [str(setup["imgs"] / "0.png"), str(other / "0.png"), "--object", "toybox", "--store",
+                                setup["store"], "--json", "--intrinsics", str(setup["root"] / "K.txt"), "--mask-dir",
+                                str(setup["masks"]), "--out", str(tmp_path / "ov"), *FAST])
+    assert rc == 0 and sorted(p.name for p in (tmp_path / "ov").iterdir()) == ["img_0.png", "other_0.png"]
+    assert overlay_names([tmp_path / "a.png", tmp_path / "a.jpg", tmp_path / "b.png"]) == ["a_png", "a_jpg", "b"]
+
+
+def test_the_dataset_segmenter_needs_mask_dir(setup, capsys) -> None:
+    rc, _, err = _run(capsys, [str(setup["imgs"]), "--object", "toybox", "--store", setup["store"],
+                               "--segmenter", "dataset"])
+    assert rc == 2 and "--mask-dir" in err
+
+
+def test_out_must_be_a_folder(setup, capsys, tmp_path) -> None:
+    (tmp_path / "file").write_text("x")
+    rc, _, err = _run(capsys, [str(setup["imgs"]), "--object", "toybox", "--store", setup["store"],
+                               "--out", str(tmp_path / "file"), "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 2 and "must be a folder" in err
 
 
 def test_gs_refiner_runs_from_the_cli(setup, capsys) -> None:
@@ -76,9 +120,16 @@ def test_gs_refiner_runs_from_the_cli(setup, capsys) -> None:
 
 
 def test_unreadable_image_is_a_status(setup, capsys) -> None:
-    args = ["--object", "toybox", "--store", setup["store"], "--json", "--mask-dir", str(setup["masks"]), *FAST]
+    args = ["--object", "toybox", "--store", setup["store"], "--json", "--mask-dir", str(setup["masks"]),
+            "--intrinsics", str(setup["root"] / "K.txt"), *FAST]
     rc, rows, _ = _run(capsys, [str(setup["root"] / "broken.png"), *args])
-    assert rc == 1 and "not a readable image" in rows[0]["status"] and rows[0]["T_cam_obj"] is None
+    # nothing estimated, and only because of the input: exit code 2, the reason in the JSON
+    assert rc == 2 and "not a readable image" in rows[0]["status"] and rows[0]["T_cam_obj"] is None
+    rc, rows, _ = _run(capsys, [str(setup["root"] / "typo.png"), *args])
+    assert rc == 2 and "image file not found" in rows[0]["status"]
+    rc = main(["pose", str(setup["root"] / "typo.png"), *[a for a in args if a != "--json"]])
+    out = capsys.readouterr()
+    assert rc == 2 and "image file not found" in out.err and out.out == ""  # without --json: on stderr
     rc, rows, _ = _run(capsys, [str(setup["root"] / "broken.png"), str(setup["imgs"] / "0.png"), *args])
     assert rc == 0 and [r["T_cam_obj"] is None for r in rows] == [True, False]
 
@@ -86,7 +137,7 @@ def test_unreadable_image_is_a_status(setup, capsys) -> None:
 def test_object_not_found_is_a_status(setup, capsys, tmp_path) -> None:
     cv2.imwrite(str(tmp_path / "0.png"), np.zeros((128, 160), np.uint8))
     rc, rows, _ = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
-                                "--mask-dir", str(tmp_path), *FAST])
+                                "--intrinsics", str(setup["root"] / "K.txt"), "--mask-dir", str(tmp_path), *FAST])
     assert rc == 1 and "not found" in rows[0]["status"]
 
 
@@ -103,5 +154,6 @@ def test_bad_K_file(setup, capsys) -> None:
 
 def test_variant_picks_a_record(setup, capsys) -> None:
     rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
-                                  "--variant", "no-refiner", "--mask-dir", str(setup["masks"]), *FAST])
+                                  "--variant", "no-refiner", "--intrinsics", str(setup["root"] / "K.txt"),
+                                  "--mask-dir", str(setup["masks"]), *FAST])
     assert rc == 0 and "no record built for variant 'no-refiner'" in err
