@@ -326,7 +326,10 @@ class PosePipeline:
     def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
 
-        With correspondences (and ``hypothesis_agreement > 0``) the best is the lowest loss
+        Each loss is first weighed by ``1 + hypothesis_relit_weight * relit`` (the share of the
+        crop's appearance the refined pose's render cannot explain under any light; where the
+        weight is above 0 and there is a mask). With correspondences (and
+        ``hypothesis_agreement > 0``) the best is the lowest loss
         discounted by the share of correspondences the refined pose explains; without, the
         lowest final loss, or, among the candidates within ``hypothesis_tolerance`` of it, the
         one whose render's edges agree best with the crop.
@@ -357,6 +360,13 @@ class PosePipeline:
                 score["T_cam_obj"] = np.round(r.T_cam_obj, 6).tolist()
             scores.append(score)
         losses = np.array([r.loss if np.isfinite(r.loss) else np.inf for r in results])
+        w_relit = float(self.settings.hypothesis_relit_weight)
+        if len(cands) > 1 and mask is not None and w_relit > 0:
+            for i, r in enumerate(results):
+                if np.isfinite(losses[i]):
+                    relit = self._silhouette_scorer().relit(r.T_cam_obj, K, image, mask)
+                    scores[i]["relit"] = round(float(relit), 4)
+                    losses[i] *= 1.0 + w_relit * relit
         k = int(np.argmin(losses))
         if len(cands) > 1 and init.correspondences is not None and self.hypothesis_agreement > 0:
             agreement = np.array([s["agreement"] for s in scores])

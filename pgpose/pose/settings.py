@@ -31,6 +31,11 @@ class PipelineConfig:
                                                  "with the lowest loss * (1 - this * agreement) wins, agreement being "
                                                  "the share of the correspondences its refined pose explains (0: the "
                                                  "rule of hypothesis_tolerance)")
+    hypothesis_relit_weight: float = cfg_field(1.0, "each refined hypothesis's loss is weighed by (1 + this * its "
+                                                    "relit score) before the ranking, so a pose whose render the crop's "
+                                                    "shading contradicts under any light ranks lower (0: off; "
+                                                    "default-profile records, refined ADD(S): ablation 83.3 -> 84.2 %, "
+                                                    "held-out 80.8 % unchanged, at 1 and at 3)")
     hypothesis_stage: str = cfg_field("coarse", "'coarse': hypotheses are ranked after the refiner's coarse stages and "
                                                 "the winner alone is refined at the fine stage (refiners taking "
                                                 "part=...; others refine every hypothesis fully); 'fine': every "
@@ -85,6 +90,8 @@ class PipelineConfig:
         if self.working_size < 16 or self.margin < 0:
             raise ConfigError(f"pipeline: need working_size >= 16 and margin >= 0, got {self.working_size} and "
                               f"{self.margin}")
+        if self.hypothesis_relit_weight < 0:
+            raise ConfigError(f"pipeline: hypothesis_relit_weight must be >= 0, got {self.hypothesis_relit_weight}")
         if not 0.0 <= self.hypothesis_agreement <= 1.0:
             raise ConfigError(f"pipeline: hypothesis_agreement must be in [0, 1], got {self.hypothesis_agreement}")
         if self.hypothesis_stage not in HYPOTHESIS_STAGES:

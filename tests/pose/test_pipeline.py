@@ -149,6 +149,7 @@ def _same_loss_pipeline(toy_record, frame):
     img, mask, K, _ = frame
     pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
     pipe.refiner, pipe._refiner_takes_matches = SameLoss(), False
+    pipe.settings.hypothesis_relit_weight = 0.0  # the rules below without the relit weighing
     crop = pipe.crop_for(K, mask_bbox(mask))
     return pipe, crop, cut(img, crop), cut(mask, crop)
 
@@ -169,6 +170,27 @@ def test_hypotheses_with_the_same_loss_are_ranked_by_edges(toy_record, frame) ->
     assert edges[1] > edges[0]
     pipe.hypothesis_tolerance = -1.0  # nothing within tolerance: the lowest loss (the first) wins
     assert pipe._refine_best(ci, crop.K, cm, init).info["from"] == "pnp"
+
+
+def test_the_relit_score_ranks_hypotheses_of_the_same_loss(toy_record, frame) -> None:
+    """A pose whose render the crop's shading contradicts (the box turned a quarter about its
+    axis, same silhouette scale) weighs its loss by 1 + relit and loses to the right one, with
+    neither correspondences nor edges to tell them apart."""
+    from pgpose.initializers.base import InitResult
+
+    T = frame[3]
+    pipe, crop, ci, cm = _same_loss_pipeline(toy_record, frame)
+    pipe.hypothesis_tolerance = -1.0  # no edge tie-break
+    c = toy_record.gaussians.means.detach().double().mean(0).numpy()
+    S = np.eye(4)
+    S[:3, :3] = [[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    S[:3, 3] = c - S[:3, :3] @ c
+    init = InitResult(T @ S, "pnp", alternatives=[InitResult(T, "pnp+flip0")])
+    assert pipe._refine_best(ci, crop.K, cm, init).info["from"] == "pnp"  # weight 0: a tie, the first
+    pipe.settings.hypothesis_relit_weight = 1.0
+    ref = pipe._refine_best(ci, crop.K, cm, init)
+    relit = [h["relit"] for h in ref.info["hypotheses"]]
+    assert ref.info["from"] == "pnp+flip0" and relit[1] < relit[0]
 
 
 def test_refined_hypotheses_report_their_pose_and_correspondence_agreement(toy_record, frame) -> None:
