@@ -36,18 +36,19 @@ def find_object(data: Path, name: str | None) -> ObjectData:
     Raises:
         DataError: no object, or several and none selected / the name is unknown.
     """
+    from pgpose.data.layout import parse_object_name
     from pgpose.data.onepose import find_objects, read_object
 
     folders = find_objects(data)
-    objs = [read_object(f) for f in folders]
-    if name is not None:
-        hits = [o for o in objs if name in (o.name, o.path.name)]
+    names = {f: (parsed.name if (parsed := parse_object_name(f.name)) is not None else f.name) for f in folders}
+    if name is not None:  # only the chosen object is read: a broken sibling does not stand in its way
+        hits = [f for f in folders if name in (names[f], f.name)]
         if not hits:
-            raise DataError(data, f"no object named {name!r}; objects here: {', '.join(o.name for o in objs) or 'none'}")
-        return hits[0]
-    if len(objs) != 1:
-        raise DataError(data, f"holds {len(objs)} objects ({', '.join(o.name for o in objs)}); choose one with --object")
-    return objs[0]
+            raise DataError(data, f"no object named {name!r}; objects here: {', '.join(names.values()) or 'none'}")
+        return read_object(hits[0])
+    if len(folders) != 1:
+        raise DataError(data, f"holds {len(folders)} objects ({', '.join(names.values())}); choose one with --object")
+    return read_object(folders[0])
 
 
 @contextlib.contextmanager

@@ -74,7 +74,8 @@ def normals_to_rgb(normal: np.ndarray, mask: np.ndarray | None = None) -> np.nda
 
 
 def image_grid(rows: Sequence[tuple[str, Sequence[np.ndarray]]], tile: int = 160, label_h: int = 22) -> np.ndarray:
-    """A labelled grid: one row per ``(label, images)``, every image resized to ``tile`` pixels high.
+    """A labelled grid: one row per ``(label, images)``, every image fitted into a ``tile`` x ``tile``
+    cell with its aspect ratio kept (a wide image is centred with white above and below).
 
     A row without images is its label alone (a caption or legend line).
 
@@ -95,7 +96,12 @@ def image_grid(rows: Sequence[tuple[str, Sequence[np.ndarray]]], tile: int = 160
                 im = np.repeat(im[..., None], 3, -1)
             if im.dtype != np.uint8:
                 im = (np.clip(im, 0, 1) * 255).astype(np.uint8)
-            canvas[y + label_h : y + label_h + tile, c * tile : (c + 1) * tile] = cv2.resize(im, (tile, tile), interpolation=cv2.INTER_AREA)
+            h, w = im.shape[:2]
+            f = tile / max(h, w)  # fit the tile, keeping the aspect ratio (centred on white)
+            th, tw = max(1, round(h * f)), max(1, round(w * f))
+            oy, ox = y + label_h + (tile - th) // 2, c * tile + (tile - tw) // 2
+            interp = cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR
+            canvas[oy : oy + th, ox : ox + tw] = cv2.resize(np.ascontiguousarray(im), (tw, th), interpolation=interp)
     return canvas
 
 

@@ -27,3 +27,26 @@ def test_signed_map_is_black_outside_the_mask_and_where_not_finite() -> None:
 def test_signed_map_rejects_a_non_positive_limit() -> None:
     with pytest.raises(ValueError, match="limit"):
         colorize_signed(np.zeros((2, 2)), limit=0.0)
+
+
+def test_image_grid_keeps_the_aspect_ratio() -> None:
+    from pgpose.viz import image_grid
+
+    wide = np.zeros((20, 40, 3), np.uint8)  # black, twice as wide as high
+    grid = image_grid([("row", [wide, np.zeros((40, 40), np.uint8)])], tile=40, label_h=10)
+    assert grid.shape == (50, 80, 3)
+    cell = grid[10:, :40]
+    assert (cell[:10] == 255).all() and (cell[30:] == 255).all() and (cell[10:30] == 0).all()  # letterboxed
+    assert (grid[10:, 40:] == 0).all()  # a square image fills its cell
+
+
+def test_write_png_is_atomic_and_returns_the_path(tmp_path) -> None:
+    import cv2
+
+    from pgpose.viz import write_png
+
+    img = np.zeros((4, 6, 3), np.uint8)
+    img[..., 0] = 200  # red in RGB
+    p = write_png(tmp_path / "a" / "b.png", img)
+    assert p == tmp_path / "a" / "b.png" and [q.name for q in p.parent.iterdir()] == ["b.png"]
+    assert cv2.imread(str(p))[0, 0].tolist() == [0, 0, 200]  # BGR on disk

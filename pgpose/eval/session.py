@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pgpose.data.layout import parse_object_name
 from pgpose.data.onepose import find_objects, read_object
 from pgpose.errors import DataError
 from pgpose.eval.report import write_eval
@@ -21,13 +22,15 @@ def select_objects(root: Path, names: list[str] | None) -> list:
     Raises:
         DataError: a requested name is not there (the available ones are listed).
     """
-    objs = [read_object(p) for p in find_objects(root)]
-    if names:
-        known = {o.name: o for o in objs} | {o.path.name: o for o in objs}
+    folders = find_objects(root)
+    if names:  # only the chosen objects are read: a broken sibling does not stand in their way
+        label = {f: (parsed.name if (parsed := parse_object_name(f.name)) is not None else f.name) for f in folders}
+        known = {label[f]: f for f in folders} | {f.name: f for f in folders}
         missing = [n for n in names if n not in known]
         if missing:
-            raise DataError(root, f"no object(s) {missing}; available: {', '.join(o.name for o in objs)}")
-        objs = [known[n] for n in names]
+            raise DataError(root, f"no object(s) {missing}; available: {', '.join(label.values())}")
+        folders = [known[n] for n in names]
+    objs = [read_object(f) for f in folders]
     for o in objs:
         if not o.tests:
             raise DataError(o.path, f"no test sequence to evaluate; expected '{o.name}-2/' beside '{o.name}-1/'")

@@ -38,3 +38,19 @@ def test_an_output_folder_that_is_a_file_is_refused(tiny_object, tmp_path) -> No
     (tmp_path / "out").write_text("")
     with pytest.raises(DataError, match="output folder is a file"):
         run_eval(tiny_object.parent, EvalSettings(profile="quick"), RecordStore(tmp_path / "s"), tmp_path / "out")
+
+
+def test_a_broken_sibling_does_not_block_the_chosen_object(tiny_object, tmp_path) -> None:
+    from pgpose.cli._common import find_object
+
+    root = tmp_path / "data"
+    shutil.copytree(tiny_object, root / tiny_object.name)
+    broken = shutil.copytree(tiny_object, root / "0009-junk-thing")
+    (broken / "box3d_corners.txt").write_text("1 2 3\n")
+    with pytest.raises(DataError, match="box3d_corners"):
+        select_objects(root, None)
+    (obj,) = select_objects(root, ["box"])
+    assert obj.path.name == tiny_object.name
+    assert find_object(root, "box").path.name == tiny_object.name
+    with pytest.raises(DataError, match="objects here: box, junk"):
+        find_object(root, "teapot")
