@@ -2,8 +2,8 @@
 
 Every registered component takes one config dataclass. Each field has a default and a help
 string (``cfg_field(default, "help")``); :func:`describe` lists them for the CLI, and
-:func:`from_dict` / :func:`apply_overrides` build configs from JSON or ``key=value`` strings with
-type coercion and clear errors for unknown fields.
+:func:`from_dict` builds configs from JSON or ``key=value`` strings (:func:`parse_override`,
+:func:`set_dotted`) with type coercion and clear errors for unknown fields.
 """
 
 from __future__ import annotations
@@ -76,9 +76,12 @@ def _coerce(value: Any, typ: Any, where: str) -> Any:
         if isinstance(value, bool):
             raise ConfigError(f"{where}: expected {typ.__name__}, got {value!r}")
         try:
-            if typ is int and isinstance(value, float) and not value.is_integer():
-                raise ValueError
-            return typ(float(value)) if typ is int and isinstance(value, str) and "." in value else typ(value)
+            if typ is int:
+                f = float(value)
+                if not f.is_integer():  # 1000.9 is not an iteration count; 1e3 and 1000.0 are
+                    raise ValueError
+                return int(f)
+            return float(value)
         except (TypeError, ValueError):
             raise ConfigError(f"{where}: expected {typ.__name__}, got {value!r}") from None
     if typ is str:
@@ -131,8 +134,37 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, *, where: str | None = 
     unknown = sorted(set(data) - set(ftypes))
     if unknown:
         raise ConfigError(f"{where}: unknown field(s) {unknown}; known fields: {sorted(ftypes)}")
-    kwargs = {k: _coerce(v, ftypes[k], f"{where}.{k}") for k, v in data.items()}
+    defaults = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {k: _coerce(_over_default(v, defaults[k]), ftypes[k], f"{where}.{k}") for k, v in data.items()}
     return cls(**kwargs)
+
+
+def _over_default(value: Any, field: dataclasses.Field) -> Any:
+    """A partial mapping for a nested config field, laid over that field's own default.
+
+    A nested field's default may differ from its class's defaults (planar GS's ``planes`` is
+    :data:`~pgpose.representations.pgs.FACE_PLANE_DETECTION`, not ``PlaneDetectionConfig()``),
+    so ``planes.seed=1`` must keep every other field of that default, not reset them to the
+    class's.
+    """
+    if not isinstance(value, dict):
+        return value
+    if field.default is not dataclasses.MISSING:
+        default = field.default
+    elif field.default_factory is not dataclasses.MISSING:
+        default = field.default_factory()
+    else:
+        return value
+    if not dataclasses.is_dataclass(default) or isinstance(default, type):
+        return value
+    return _merge(to_dict(default), value)
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

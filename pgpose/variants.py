@@ -221,5 +221,7 @@ def resolve(
             cfg = registry.make_config(kind, name, field_overrides[slot])
         except UnknownComponentError as e:
             raise UnknownComponentError(f"variant {spec.name!r}, slot {slot}: {e}") from None
+        if callable(getattr(cfg, "check", None)):
+            cfg.check()  # a config's own value checks, before any work is done with it
         configs[slot] = _config.to_dict(cfg) if cfg is not None else {}
     return ResolvedVariant(spec.name, components, configs, all_overrides, spec.description)

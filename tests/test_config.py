@@ -52,3 +52,34 @@ def test_mutable_defaults_are_fresh() -> None:
     a, b = Outer(), Outer()
     a.sizes.append(9)
     assert b.sizes == [1, 2]
+
+
+def test_a_partial_nested_override_keeps_the_fields_own_default() -> None:
+    """planar GS's `planes` default is FACE_PLANE_DETECTION, not PlaneDetectionConfig()."""
+    from pgpose.representations.pgs import FACE_PLANE_DETECTION
+    from pgpose.variants import resolve
+
+    planes = resolve("full", ["representation.planes.seed=1"]).config("representation").planes
+    assert planes.seed == 1
+    assert config.to_dict(planes) == {**config.to_dict(FACE_PLANE_DETECTION), "seed": 1}
+
+
+def test_integer_fields_take_whole_numbers_only() -> None:
+    @dataclass
+    class C:
+        n: int = cfg_field(1, "count")
+
+    assert config.from_dict(C, {"n": "1e3"}).n == 1000 and config.from_dict(C, {"n": "7"}).n == 7
+    with pytest.raises(ConfigError, match="expected int"):
+        config.from_dict(C, {"n": "1000.9"})
+
+
+def test_a_misspelt_correspondence_source_is_a_config_error_at_resolve() -> None:
+    from pgpose.variants import resolve
+
+    with pytest.raises(ConfigError, match="unknown correspondence 'sfit'"):
+        resolve("full", ["initializer.features=sfit"])
+    with pytest.raises(ConfigError, match=r"unknown field\(s\) \['ratoi'\]"):
+        resolve("full", ["initializer.correspondence.ratoi=0.8"])
+    with pytest.raises(ConfigError, match="hypothesis_relit_weight"):
+        resolve("full", ["pipeline.hypothesis_relit_weight=-1"])

@@ -50,7 +50,7 @@ import numpy as np
 
 from pgpose import registry
 from pgpose.config import cfg_field
-from pgpose.errors import ConfigError, PgposeError
+from pgpose.errors import ConfigError, PgposeError, UnknownComponentError
 from pgpose.initializers.agreement import rank_by_agreement
 from pgpose.initializers.base import InitResult, check_query
 from pgpose.initializers.contour import fit_contour
@@ -144,6 +144,13 @@ class PnPConfig:
             raise ConfigError(f"initializer 'pnp': rank_threshold_px must be > 0, got {self.rank_threshold_px}")
         if self.rank_relit_weight < 0:
             raise ConfigError(f"initializer 'pnp': rank_relit_weight must be >= 0, got {self.rank_relit_weight}")
+        # A misspelt source or source field is an error here, not a silent fallback to retrieval on
+        # every frame later (attach still falls back where a valid source cannot serve a record,
+        # e.g. superpoint without its weights file).
+        try:
+            registry.make_config("correspondence", self.features, self.correspondence)
+        except UnknownComponentError as e:
+            raise ConfigError(f"initializer 'pnp': features={self.features!r}: {e}") from None
 
 
 @registry.register("initializer", "pnp", config=PnPConfig)
