@@ -55,6 +55,10 @@ class RecordError(DataError):
     """An object record is missing, corrupt, incomplete or of an unsupported format version."""
 
 
+class NewerFormatError(RecordError):
+    """A record written by a newer pgpose, in a format this one cannot read."""
+
+
 class EstimationError(PgposeError):
     """A pose could not be estimated for one image (object not found, too few correspondences)."""
 

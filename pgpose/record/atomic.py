@@ -47,6 +47,12 @@ def fsync_tree(path: str | Path) -> None:
         fsync_dir(dirpath)
 
 
+#: The process's umask (read once: os.umask can only be read by setting it), so atomically
+#: written files get the permissions a plain ``open()`` would give them.
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
 def _temp_name(dest: Path, tag: str) -> Path:
     return dest.parent / f".{dest.name}{tag}{os.getpid()}-{secrets.token_hex(4)}"
 
@@ -94,6 +100,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{_TMP_TAG}{os.getpid()}-", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would leave results readable by their owner only
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

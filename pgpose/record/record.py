@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from pgpose.errors import RecordError
+from pgpose.errors import NewerFormatError, RecordError
 from pgpose.record.atomic import atomic_dir
 from pgpose.representations.gaussians import GaussianModel
 from pgpose.representations.planes import PlaneSet
@@ -138,20 +138,34 @@ class RecordMeta:
         if not isinstance(data, dict):
             raise RecordError(path, "meta.json must hold a JSON object")
         version = data.get("format_version")
-        if not isinstance(version, int):
+        if not isinstance(version, int) or isinstance(version, bool):
             raise RecordError(path, f"missing or non-integer field 'format_version' (expected {FORMAT_VERSION})")
         if version > FORMAT_VERSION:
-            raise RecordError(
+            raise NewerFormatError(
                 path, f"record format {version} is newer than this pgpose supports ({FORMAT_VERSION}); upgrade pgpose"
             )
         missing = [k for k in cls.REQUIRED if k not in data]
         if missing:
             raise RecordError(path, f"missing field(s) {missing} in meta.json")
+        for k, types in _FIELD_TYPES.items():
+            v = data.get(k)
+            if k in data and not (isinstance(v, types) and not (isinstance(v, bool) and bool not in types)):
+                expected = " or ".join("null" if t is type(None) else t.__name__ for t in types)
+                raise RecordError(path, f"meta.json field {k!r} must be {expected}, got {v!r}")
         known = {f.name for f in dataclasses.fields(cls)}
         try:
             return cls(**{k: v for k, v in data.items() if k in known})
         except (TypeError, ValueError) as e:
             raise RecordError(path, f"bad value in meta.json: {e}") from None
+
+
+#: JSON types of meta.json's fields (checked on reading, so a hand-edited or damaged file is a
+#: clear error, not a crash later); ``intrinsics`` and ``box3d`` are checked by their shapes.
+_FIELD_TYPES: dict[str, tuple[type, ...]] = {
+    "object_name": (str,), "variant": (dict,), "seed": (int,), "source": (str,), "diameter": (int, float),
+    "symmetric": (bool,), "key": (str,), "timings": (dict,), "info": (dict,), "checksums": (dict,),
+    "created": (str,), "pgpose_version": (str,), "intrinsics": (list, type(None)), "box3d": (list, type(None)),
+}
 
 
 def _check_name(name: str, where: Path) -> None:

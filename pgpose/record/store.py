@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pgpose.errors import RecordError
+from pgpose.errors import NewerFormatError, RecordError
 from pgpose.record.atomic import atomic_write_bytes, clean_stale, is_temporary
 from pgpose.record.record import ObjectRecord, RecordMeta, load_record, read_meta, write_record
 from pgpose.representations.gaussians import GaussianModel
@@ -196,6 +196,8 @@ class RecordStore:
             for k in keys:
                 try:
                     created[k] = read_meta(self.root / object_name / k).created
+                except NewerFormatError:
+                    raise  # it may well be the newest: say so rather than open an older one
                 except RecordError:
                     continue  # an unreadable record cannot be the most recent one
             if not created:

@@ -144,3 +144,32 @@ def test_bad_extra_names(tmp_path, parts):
         with pytest.raises(RecordError):
             write_record(tmp_path / "rec", make_meta(), parts[0], extras={name: {}})
     assert not (tmp_path / "rec").exists()
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("variant", None, "'variant' must be dict"),
+    ("checksums", None, "'checksums' must be dict"),
+    ("created", None, "'created' must be str"),
+    ("symmetric", "false", "'symmetric' must be bool"),
+    ("seed", True, "'seed' must be int"),
+    ("format_version", True, "non-integer field 'format_version'"),
+    ("diameter", "0.2", "'diameter' must be int or float"),
+])
+def test_meta_fields_of_the_wrong_type_are_named(tmp_path, parts, field, value, words):
+    rec = write_record(tmp_path / "rec", make_meta(), parts[0])
+    meta_path = rec.path / "meta.json"
+    meta_path.write_text(json.dumps({**json.loads(meta_path.read_text()), field: value}))
+    with pytest.raises(RecordError, match=words):
+        load_record(rec.path)
+
+
+def test_atomic_files_get_the_umask_permissions(tmp_path):
+    import os
+    import stat
+
+    from pgpose.record.atomic import atomic_write_text
+
+    p = atomic_write_text(tmp_path / "results.json", "{}")
+    plain = tmp_path / "plain.txt"
+    plain.write_text("{}")
+    assert stat.S_IMODE(os.stat(p).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)

@@ -75,3 +75,18 @@ def test_checkpoints(tmp_path):
     assert store.keys("cube") == ["k1"]
     store.write("cube", "k2", meta(), gauss())
     assert not other.path.parent.exists()  # no empty .checkpoints folder is left behind
+
+
+def test_the_newest_record_in_a_newer_format_is_reported_not_skipped(tmp_path):
+    import json
+
+    from pgpose.errors import NewerFormatError
+
+    store = RecordStore(tmp_path)
+    store.write("cube", "old111", meta(), gauss())
+    store.write("cube", "new222", meta(), gauss())
+    m = store.path_for("cube", "new222") / "meta.json"
+    m.write_text(json.dumps({**json.loads(m.read_text()), "format_version": 99}))
+    with pytest.raises(NewerFormatError, match="upgrade pgpose"):
+        store.load("cube")  # not the older record as if it were the newest
+    assert store.load("cube", "old111").meta.key == "old111"
