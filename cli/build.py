@@ -8,6 +8,8 @@ import typer
 from pgpose.cli._common import err_console, find_object, open_store, stage_progress
 from rich.table import Table
 
+from pgpose.errors import RecordError
+
 
 def build(
     data: Path = typer.Option(..., "--data", "-d", help="Object folder in OnePose layout (or a root holding several; then --object)."),
@@ -33,6 +35,10 @@ def build(
     key = record_key(resolved, stage_cfgs, seed)
     if st.exists(obj.name, key) and not force:
         check_same_reference(st, obj, key)
+        try:
+            st.load(obj.name, key)  # the files are all there and match their checksums
+        except RecordError as e:
+            raise RecordError(e.path, f"{e.problem}; rebuild the record with --force") from None
         err_console.print(f"[green]record exists[/] {st.path_for(obj.name, key)} (use --force to rebuild)")
         return
     resumed = st.checkpoint_dir(obj.name, key).names()

@@ -315,8 +315,9 @@ def build_object(
         profile: build profile (:data:`PROFILES`).
         overrides: extra ``slot.field=value`` / ``stage.field=value`` overrides.
         progress: ``(stage, step, total, logs)`` callback.
-        force: rebuild even when the record exists, and fit the Gaussians again instead of
-            taking them from a record with the same fit key (:func:`reusable_fit`).
+        force: rebuild even when the record exists, from scratch: the checkpoints of an
+            interrupted build are dropped, and the Gaussians are fitted again instead of taken
+            from a record with the same fit key (:func:`reusable_fit`).
 
     Returns:
         The committed record.
@@ -329,6 +330,8 @@ def build_object(
         check_same_reference(store, obj, key, ref_digest)
         return store.load(name, key)
     ck: Checkpoints = store.checkpoint_dir(name, key)
+    if force:
+        ck.clear()  # fit again, as asked: an interrupted build's checkpoints are not reused either
     if ck.has_checkpoint("reference") and ck.load_checkpoint("reference", weights_only=False) != ref_digest:
         ck.clear()  # an interrupted build of another dataset's object of this name: start afresh
     if not ck.has_checkpoint("reference"):

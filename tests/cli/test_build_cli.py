@@ -21,6 +21,14 @@ def test_build_then_reuse_and_warn_on_a_capped_network(tiny_object, tiny_overrid
     assert "record" in err and "total" in err and "warning" not in err
     assert main(["build", "--data", str(tiny_object), "--store", store, "--profile", "quick", *_sets()]) == 0
     assert "record exists" in capsys.readouterr().err
+    # a damaged record is not reported as existing: its problem, and --force
+    rec = RecordStore(store).load(read_object(tiny_object).name)
+    (rec.path / "points.ply").write_bytes(b"damaged")
+    assert main(["build", "--data", str(tiny_object), "--store", store, "--profile", "quick", *_sets()]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "points.ply" in err and "--force" in err and "record exists" not in err
+    assert main(["build", "--data", str(tiny_object), "--store", store, "--profile", "quick", "--force", *_sets()]) == 0
+    capsys.readouterr()
     # a training loop that hits its wall-clock cap says so: the weights then depend on the machine
     capped = _sets("corrnet.iterations=50", "corrnet.max_seconds=1e-9")
     assert main(["build", "--data", str(tiny_object), "--store", store, "--profile", "quick", *capped]) == 0

@@ -192,3 +192,16 @@ def test_a_record_is_not_reused_for_other_reference_data_of_the_same_name(tiny_o
         build_object(obj, "no-planar", store=store, profile="quick", overrides=tiny_overrides("no-planar"))
     b = build_object(obj, "no-planar", store=store, profile="quick", overrides=tiny_overrides("no-planar"), force=True)
     assert b.meta.info["reference_digest"] != a.meta.info["reference_digest"]
+
+
+def test_force_drops_the_checkpoints_of_an_interrupted_build(tiny_object, tiny_overrides, tmp_path):
+    """`--force` fits again (after images changed in place, say): it does not resume."""
+    obj = read_object(tiny_object)
+    store = RecordStore(tmp_path)
+    resolved, stage_cfgs = apply_profile("no-planar", "quick", tiny_overrides("no-planar"))
+    key = record_key(resolved, stage_cfgs)
+    ck = store.checkpoint_dir(obj.name, key)
+    ck.save_checkpoint("fit", {"not": "a fit"})  # what an earlier, interrupted build might have left
+    rec = build_object(obj, "no-planar", store=store, profile="quick", overrides=tiny_overrides("no-planar"),
+                       force=True)
+    assert rec.gaussians.num > 0 and "fit" in rec.meta.timings and not ck.names()
