@@ -33,15 +33,38 @@ def cfg_field(default: Any, help: str, **kwargs: Any) -> Any:
 
 
 def _field_types(cls: type) -> dict[str, Any]:
+    """The fields' resolved types; a field whose annotation cannot be resolved (a name imported
+    under ``TYPE_CHECKING`` in a module with postponed annotations) keeps its string, which
+    :func:`_coerce` reports, while the other fields still resolve."""
     try:
-        hints = typing.get_type_hints(cls)
-    except Exception:  # pragma: no cover - unresolved forward refs
-        hints = {}
-    return {f.name: hints.get(f.name, f.type) for f in dataclasses.fields(cls)}
+        return {f.name: t for f, t in zip(dataclasses.fields(cls), _hints(cls))}
+    except Exception:
+        pass
+    import sys
+
+    module = vars(sys.modules.get(cls.__module__)) if cls.__module__ in sys.modules else {}
+    out = {}
+    for f in dataclasses.fields(cls):
+        t = f.type
+        if isinstance(t, str):
+            try:
+                t = eval(t, dict(module), dict(vars(typing)))  # noqa: S307 - the class's own annotation
+            except Exception:
+                pass
+        out[f.name] = t
+    return out
+
+
+def _hints(cls: type) -> list[Any]:
+    hints = typing.get_type_hints(cls)
+    return [hints.get(f.name, f.type) for f in dataclasses.fields(cls)]
 
 
 def _coerce(value: Any, typ: Any, where: str) -> Any:
     """Convert ``value`` (often a string from the command line) to ``typ``."""
+    if isinstance(typ, str):
+        raise ConfigError(f"{where}: the config's type annotation {typ!r} cannot be resolved, so the value cannot be "
+                          "converted (import the type at module level, not under TYPE_CHECKING)")
     origin = typing.get_origin(typ)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(typ) if a is not type(None)]

@@ -83,3 +83,31 @@ def test_a_misspelt_correspondence_source_is_a_config_error_at_resolve() -> None
         resolve("full", ["initializer.correspondence.ratoi=0.8"])
     with pytest.raises(ConfigError, match="hypothesis_relit_weight"):
         resolve("full", ["pipeline.hypothesis_relit_weight=-1"])
+
+
+def test_an_unresolvable_annotation_is_named_and_the_other_fields_still_convert(tmp_path, monkeypatch) -> None:
+    """A plugin config whose module postpones annotations and imports one type under TYPE_CHECKING."""
+    import importlib
+    import sys
+
+    (tmp_path / "plug_cfg.py").write_text(
+        "from __future__ import annotations\n"
+        "from dataclasses import dataclass\n"
+        "from typing import TYPE_CHECKING\n"
+        "from pgpose.config import cfg_field\n"
+        "if TYPE_CHECKING:\n"
+        "    from pathlib import Path\n"
+        "@dataclass\n"
+        "class PlugConfig:\n"
+        "    flag: bool = cfg_field(True, 'a switch')\n"
+        "    ratio: float = cfg_field(0.5, 'a ratio')\n"
+        "    where: Path | None = cfg_field(None, 'a path')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module("plug_cfg")
+    try:
+        cfg = config.from_dict(mod.PlugConfig, {"flag": "false", "ratio": "0.7"})
+        assert cfg.flag is False and cfg.ratio == 0.7
+        with pytest.raises(ConfigError, match="cannot be resolved"):
+            config.from_dict(mod.PlugConfig, {"where": "/tmp"})
+    finally:
+        sys.modules.pop("plug_cfg", None)
