@@ -329,6 +329,16 @@ def build_object(
     if store.exists(name, key) and not force:
         check_same_reference(store, obj, key, ref_digest)
         return store.load(name, key)
+    with store.build_lock(name, key):
+        return _build_record(obj, resolved, stage_cfgs, key, ref_digest, store=store, seed=seed, profile=profile,
+                             progress=progress, force=force)
+
+
+def _build_record(obj: ObjectData, resolved: ResolvedVariant, stage_cfgs: dict[str, Any], key: str, ref_digest: str,
+                  *, store: RecordStore, seed: int, profile: str, progress: Progress | None,
+                  force: bool) -> ObjectRecord:
+    """:func:`build_object`'s work once it holds the record's build lock."""
+    name = obj.name
     ck: Checkpoints = store.checkpoint_dir(name, key)
     if force:
         ck.clear()  # fit again, as asked: an interrupted build's checkpoints are not reused either

@@ -61,7 +61,8 @@ def _temp_name(dest: Path, tag: str) -> Path:
 def atomic_dir(dest: str | Path, *, overwrite: bool = True) -> Iterator[Path]:
     """Context manager yielding a temporary folder that becomes ``dest`` on a clean exit.
 
-    If the block raises, the temporary folder is removed and ``dest`` is untouched.
+    If the block raises, the temporary folder is removed and ``dest`` is untouched; if the final
+    rename fails after an existing ``dest`` was moved aside, the old one is put back.
 
     Args:
         dest: the directory to publish.
@@ -83,7 +84,12 @@ def atomic_dir(dest: str | Path, *, overwrite: bool = True) -> Iterator[Path]:
                 raise FileExistsError(f"{dest} already exists")
             old = _temp_name(dest, _OLD_TAG)
             os.replace(dest, old)
-            os.replace(tmp, dest)
+            try:
+                os.replace(tmp, dest)
+            except BaseException:
+                if not dest.exists():
+                    os.replace(old, dest)  # put the old one back rather than leave nothing under dest
+                raise
             fsync_dir(dest.parent)
             shutil.rmtree(old, ignore_errors=True)
         else:

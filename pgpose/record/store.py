@@ -15,11 +15,13 @@ or ``platformdirs.user_cache_dir("pgpose")/records``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import os
 import re
 import shutil
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -242,6 +244,42 @@ class RecordStore:
             ck.path.parent.rmdir()  # only succeeds when no other build has checkpoints there
         except OSError:
             pass
+
+    @contextlib.contextmanager
+    def build_lock(self, object_name: str, key: str) -> Iterator[None]:
+        """Hold the build of ``object_name`` under ``key`` for this process.
+
+        A second build of the same record (another terminal, a parallel job) would share its
+        checkpoints and race its commit; it fails at once with the holder's pid instead. The lock
+        (``fcntl.flock`` on a file beside the checkpoints) ends with the process, however it ends.
+
+        Raises:
+            RecordError: another process holds the lock.
+        """
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            yield
+            return
+        self.path_for(object_name, key)  # validates both names
+        path = self.root / object_name / CHECKPOINTS / f".{key}.lock"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a+") as f:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = f.read().strip() or "?"
+                raise RecordError(self.path_for(object_name, key), f"another build of this record is running "
+                                  f"(pid {holder}); wait for it to finish, or build into another --store") from None
+            f.seek(0)
+            f.truncate()
+            f.write(str(os.getpid()))
+            f.flush()
+            try:
+                yield
+            finally:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
     def checkpoint_dir(self, object_name: str, key: str) -> Checkpoints:
         """The checkpoints of the in-progress build of ``object_name`` under ``key``."""

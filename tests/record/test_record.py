@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,3 +174,24 @@ def test_atomic_files_get_the_umask_permissions(tmp_path):
     plain = tmp_path / "plain.txt"
     plain.write_text("{}")
     assert stat.S_IMODE(os.stat(p).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
+
+
+def test_a_failed_final_rename_puts_the_old_record_back(tmp_path, monkeypatch):
+    import os
+
+    dest = tmp_path / "rec"
+    dest.mkdir()
+    (dest / "old.txt").write_text("old")
+    real_replace = os.replace
+
+    def failing(src, dst):
+        if ".tmp-" in Path(src).name and Path(dst) == dest:
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", failing)
+    with pytest.raises(OSError, match="No space"):
+        with atomic_dir(dest) as tmp:
+            (tmp / "new.txt").write_text("new")
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rec"] and (dest / "old.txt").read_text() == "old"

@@ -90,3 +90,30 @@ def test_the_newest_record_in_a_newer_format_is_reported_not_skipped(tmp_path):
     with pytest.raises(NewerFormatError, match="upgrade pgpose"):
         store.load("cube")  # not the older record as if it were the newest
     assert store.load("cube", "old111").meta.key == "old111"
+
+
+def test_a_second_build_of_the_same_record_is_refused_while_the_first_runs(tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    store = RecordStore(tmp_path)
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time\n"
+        "from pgpose.record import RecordStore\n"
+        f"with RecordStore({str(tmp_path)!r}).build_lock('cube', 'aaa111'):\n"
+        "    print('held', flush=True)\n"
+        "    time.sleep(30)\n")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(RecordError, match=rf"another build of this record is running \(pid {holder.pid}\)"):
+            with store.build_lock("cube", "aaa111"):
+                pass
+        with store.build_lock("cube", "bbb222"):  # another record: free
+            pass
+    finally:
+        holder.kill()
+        holder.wait()
+    t0 = time.monotonic()
+    with store.build_lock("cube", "aaa111"):  # the holder died: the lock went with it
+        assert time.monotonic() - t0 < 5
