@@ -36,11 +36,10 @@ def find_object(data: Path, name: str | None) -> ObjectData:
     Raises:
         DataError: no object, or several and none selected / the name is unknown.
     """
-    from pgpose.data.layout import parse_object_name
-    from pgpose.data.onepose import find_objects, read_object
+    from pgpose.data.onepose import find_objects, folder_object_name, read_object
 
     folders = find_objects(data)
-    names = {f: (parsed.name if (parsed := parse_object_name(f.name)) is not None else f.name) for f in folders}
+    names = {f: folder_object_name(f) for f in folders}
     if name is not None:  # only the chosen object is read: a broken sibling does not stand in its way
         hits = [f for f in folders if name in (names[f], f.name)]
         if not hits:

@@ -34,11 +34,11 @@ def build(
     resolved, stage_cfgs = apply_profile(variant, profile, set_)
     key = record_key(resolved, stage_cfgs, seed)
     if st.exists(obj.name, key) and not force:
-        check_same_reference(st, obj, key)
         try:
-            st.load(obj.name, key)  # the files are all there and match their checksums
+            rec = st.load(obj.name, key)  # the files are all there and match their checksums
         except RecordError as e:
             raise RecordError(e.path, f"{e.problem}; rebuild the record with --force") from None
+        check_same_reference(rec, obj)
         err_console.print(f"[green]record exists[/] {st.path_for(obj.name, key)} (use --force to rebuild)")
         return
     resumed = st.checkpoint_dir(obj.name, key).names()

@@ -241,25 +241,20 @@ def reference_digest(obj: ObjectData) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def check_same_reference(store: RecordStore, obj: ObjectData, key: str, digest: str | None = None) -> None:
-    """Raise when the store's record ``obj.name/key`` was built from other reference data than
-    ``obj``'s (:func:`reference_digest`; ``digest`` when already computed). Records written
-    before the digest was stored, and records that cannot be read, pass.
+def check_same_reference(record: ObjectRecord, obj: ObjectData, digest: str | None = None) -> None:
+    """Raise when ``record`` was built from other reference data than ``obj``'s
+    (:func:`reference_digest`; ``digest`` when already computed). Records written before the
+    digest was stored pass.
 
     Raises:
         DataError: the record's reference digest differs (what to do is in the message).
     """
-    digest = digest or reference_digest(obj)
-    try:
-        meta = read_meta(store.path_for(obj.name, key))
-    except RecordError:
-        return  # store.load reports what is wrong with it
-    theirs = meta.info.get("reference_digest")
-    if theirs is not None and theirs != digest:
+    theirs = record.meta.info.get("reference_digest")
+    if theirs is not None and theirs != (digest or reference_digest(obj)):
         raise DataError(
-            store.path_for(obj.name, key),
+            record.path,
             f"this record of {obj.name!r} was built from other reference data "
-            f"({meta.source}, {meta.info.get('reference_frames', '?')} frames) than {obj.path} "
+            f"({record.meta.source}, {record.meta.info.get('reference_frames', '?')} frames) than {obj.path} "
             f"({len(obj.reference.frames)} frames, other poses or intrinsics); keep each dataset's records apart "
             "with --store DIR, or rebuild this one with --force (pgpose build)")
 
@@ -327,8 +322,9 @@ def build_object(
     key = record_key(resolved, stage_cfgs, seed)
     ref_digest = reference_digest(obj)
     if store.exists(name, key) and not force:
-        check_same_reference(store, obj, key, ref_digest)
-        return store.load(name, key)
+        rec = store.load(name, key)
+        check_same_reference(rec, obj, ref_digest)
+        return rec
     with store.build_lock(name, key):
         return _build_record(obj, resolved, stage_cfgs, key, ref_digest, store=store, seed=seed, profile=profile,
                              progress=progress, force=force)

@@ -191,6 +191,13 @@ def read_sequence(seq_dir: Path) -> Sequence:
     return Sequence(seq_dir.name, seq_dir, frames, full_K, full_size)
 
 
+def folder_object_name(folder: Path) -> str:
+    """The object name an object folder stands for (``0002-bottle-bottle`` -> ``bottle``),
+    from its name alone (nothing is read), else the folder's name."""
+    parsed = layout.parse_object_name(Path(folder).name)
+    return parsed.name if parsed is not None else Path(folder).name
+
+
 def read_object(path: str | Path) -> ObjectData:
     """Read one object folder ``<id>-<name>-<category>/``.
 

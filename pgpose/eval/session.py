@@ -7,8 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pgpose.data.layout import parse_object_name
-from pgpose.data.onepose import find_objects, read_object
+from pgpose.data.onepose import find_objects, folder_object_name, read_object
 from pgpose.errors import DataError
 from pgpose.eval.report import write_eval
 from pgpose.eval.runner import EvalSettings, Journal, evaluate_object, summarize
@@ -24,7 +23,7 @@ def select_objects(root: Path, names: list[str] | None) -> list:
     """
     folders = find_objects(root)
     if names:  # only the chosen objects are read: a broken sibling does not stand in their way
-        label = {f: (parsed.name if (parsed := parse_object_name(f.name)) is not None else f.name) for f in folders}
+        label = {f: folder_object_name(f) for f in folders}
         known = {label[f]: f for f in folders} | {f.name: f for f in folders}
         missing = [n for n in names if n not in known]
         if missing:
