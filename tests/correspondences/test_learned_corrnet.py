@@ -271,7 +271,8 @@ def test_symmetry_axis_rule():
     assert symmetry_axis(can) == 2
 
 
-def test_symmetric_loss_invariant_to_axis_rotation():
+@pytest.mark.parametrize("choose_stride", [1, 2])
+def test_symmetric_loss_invariant_to_axis_rotation(choose_stride):
     g = torch.Generator().manual_seed(0)
     target = torch.rand(2, 3, 8, 8, generator=g) * 2 - 1
     valid = torch.ones(2, 8, 8)
@@ -279,11 +280,16 @@ def test_symmetric_loss_invariant_to_axis_rotation():
     rots = axis_rotations(2, 12)
     rotated = symmetric_targets(target, rots, scale)[5]  # 150 degrees about z
     ls = torch.zeros(2, 8, 8)
-    base, _ = coord_loss(target, ls, target, valid, rots, scale)
-    sym, _ = coord_loss(rotated, ls, target, valid, rots, scale)
+    base, _ = coord_loss(target, ls, target, valid, rots, scale, choose_stride)
+    sym, _ = coord_loss(rotated, ls, target, valid, rots, scale, choose_stride)
     plain, _ = coord_loss(rotated, ls, target, valid)
     assert float(sym) == pytest.approx(float(base), abs=1e-5)
     assert float(plain) > float(base) + 0.1
+    # with noise on the prediction, the equivalent chosen on a quarter of the pixels is the one
+    # chosen on all of them
+    noisy = rotated + 0.05 * torch.randn(rotated.shape, generator=g)
+    full, _ = coord_loss(noisy, ls, target, valid, rots, scale, 1)
+    assert float(coord_loss(noisy, ls, target, valid, rots, scale, choose_stride)[0]) == pytest.approx(float(full), abs=1e-6)
 
 
 def test_downsample_targets():

@@ -23,7 +23,8 @@ def mask_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 def coord_loss(pred: torch.Tensor, log_scale: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-               rotations: torch.Tensor | None = None, scale: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+               rotations: torch.Tensor | None = None, scale: torch.Tensor | None = None,
+               choose_stride: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
     """L1 error of normalised coordinates on visible object pixels, plus a confidence term.
 
     Per pixel: ``|pred - target|_1 + 0.1 * (e * exp(-s) + s)`` where ``e`` is the *detached*
@@ -31,7 +32,10 @@ def coord_loss(pred: torch.Tensor, log_scale: torch.Tensor, target: torch.Tensor
     likelihood) without damping the coordinate gradient. For a
     symmetric object, the target of each image is the symmetric equivalent (one of
     ``rotations`` about the axis) with the smallest mean L1 error, so any coordinate frame
-    consistent with the symmetry costs the same.
+    consistent with the symmetry costs the same. The equivalent is chosen on every
+    ``choose_stride``-th pixel in each direction (the errors of all ``S`` equivalents are the
+    loss's costliest part; the choice hardly depends on the subsampling), the loss then taken on
+    every pixel.
 
     Args:
         pred: predicted coordinates.
@@ -40,6 +44,7 @@ def coord_loss(pred: torch.Tensor, log_scale: torch.Tensor, target: torch.Tensor
         valid: visible-object weights in {0, 1}.
         rotations: (S, 3, 3) rotations about the symmetry axis, or None (asymmetric object).
         scale: (3,) per-axis normalisation of the coordinates (needed with ``rotations``).
+        choose_stride: pixel stride of the symmetric equivalent's choice (1: every pixel).
 
     Returns:
         ``(loss, l1)``: the scalar loss and the mean L1 error per visible pixel (detached).
@@ -49,10 +54,14 @@ def coord_loss(pred: torch.Tensor, log_scale: torch.Tensor, target: torch.Tensor
     """
     n = valid.sum((1, 2)).clamp_min(1.0)
     if rotations is not None:
-        cands = symmetric_targets(target, rotations, scale)  # (S, B, 3, H, W)
-        err = ((pred[None] - cands).abs().sum(2) * valid[None]).sum((2, 3)) / n[None]  # (S, B)
-        best = err.detach().argmin(0)
-        target = cands[best, torch.arange(target.shape[0])]
+        k = max(1, int(choose_stride))
+        with torch.no_grad():
+            sub_t, sub_p, sub_v = target[..., ::k, ::k], pred.detach()[..., ::k, ::k], valid[..., ::k, ::k]
+            cands = symmetric_targets(sub_t, rotations, scale)  # (S, B, 3, h, w)
+            err = ((sub_p[None] - cands).abs().sum(2) * sub_v[None]).sum((2, 3))  # (S, B)
+            best = err.argmin(0)
+            m = (rotations * scale.view(1, 1, 3) / scale.view(1, 3, 1))[best]  # (B, 3, 3)
+            target = torch.einsum("bij,bjhw->bihw", m, target)
     l1 = (pred - target).abs().sum(1)
     s = log_scale.clamp(-8, 4)
     per_pixel = l1 + 0.1 * (l1.detach() * torch.exp(-s) + s)
