@@ -63,6 +63,7 @@ PROFILES: dict[str, list[str]] = {
         "templates.count=64",
         "corrnet.bank_views=300",
         "corrnet.iterations=800",
+        "corrnet.members=1",
         "corrnet.max_seconds=240",
     ],
     "default": [],

@@ -83,7 +83,7 @@ def ref_poses(n: int = 24) -> np.ndarray:
 
 
 TINY = CorrNetConfig(size=32, width=4, bank_views=6, pool_size=6, iterations=2, batch_size=3, val_views=3,
-                     sym_steps=4, threads=1, max_seconds=0)
+                     sym_steps=4, threads=1, max_seconds=0, members=1)
 
 
 @pytest.fixture(scope="module")
@@ -314,6 +314,25 @@ def test_training_is_deterministic(gaussians, tiny_weights):
     assert stats["iterations"] == 2 and 0 <= stats["val_mask_iou"] <= 1
 
 
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_training_an_ensemble(gaussians, tiny_weights, symmetric):
+    cfg = dataclasses.replace(TINY, members=2)
+    weights, stats = train_corrnet(gaussians, BOX, ref_poses(), symmetric, cfg, seed=0)
+    again, _ = train_corrnet(gaussians, BOX, ref_poses(), symmetric, cfg, seed=0)
+    assert len(weights["members"]) == 1 and stats["members"] == 2 and len(stats["val_member_coord_l1"]) == 2
+    first, second = weights["state_dict"], weights["members"][0]
+    assert not all(torch.equal(first[k], second[k]) for k in first)  # other initial weights
+    assert all(torch.equal(second[k], again["members"][0][k]) for k in second)  # the seed decides them
+    if not symmetric:  # the first member is the network one member would have trained
+        w0 = tiny_weights[0]["state_dict"]
+        assert all(torch.equal(w0[k], first[k]) for k in w0) and "members" not in tiny_weights[0]
+    model = CorrNetModel(weights)
+    pred = model.predict(np.zeros((32, 32, 3), np.uint8))
+    assert len(model.nets) == 2 and pred.coords.shape == (16, 16, 3) and np.isfinite(pred.log_scale).all()
+    with pytest.raises(ConfigError, match="corrnet.members"):
+        train_corrnet(gaussians, BOX, ref_poses(), False, dataclasses.replace(TINY, members=0), seed=0)
+
+
 @pytest.mark.parametrize("precision", ["float32", "bfloat16"])
 def test_training_precisions(gaussians, precision):
     import dataclasses
@@ -497,7 +516,7 @@ def test_end_to_end_pnp_on_render(gaussians):
     from pgpose.render import rasterize
 
     cfg = CorrNetConfig(size=64, width=12, bank_views=150, pool_size=32, iterations=400, batch_size=8, roll_deg=20,
-                        small_fraction=0.0, occlude_p=0.0, relight_p=0.5, threads=1, max_seconds=0)
+                        small_fraction=0.0, occlude_p=0.0, relight_p=0.5, threads=1, max_seconds=0, members=1)
     weights, stats = train_corrnet(gaussians, BOX, ref_poses(), False, cfg, seed=0)
     model = CorrNetModel(weights)
     src = LearnedCorrespondences()

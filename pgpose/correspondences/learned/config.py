@@ -22,6 +22,11 @@ class CorrNetConfig:
                                               "the photos take 0.6, procedural textures the rest")
     iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores in bfloat16, "
                                       "~0.2-0.3 s in float32)")
+    members: int = cfg_field(2, "networks trained side by side on the same crops from different initial weights, "
+                                "their predictions combined at inference (an ensemble, see "
+                                "pgpose.correspondences.learned.ensemble: 2 raised the PnP initial poses by 4-7 "
+                                "points); each adds its forward and backward passes to every step (2: ~1.3-1.8x "
+                                "the training time) and one network pass per query crop")
     batch_size: int = cfg_field(16, "crops per iteration")
     lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations, or over max_seconds "
                                 "where the time runs out first)")

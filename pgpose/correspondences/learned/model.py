@@ -9,7 +9,9 @@ import cv2
 import numpy as np
 import torch
 
+from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, align_to_first, combine
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet
+from pgpose.correspondences.learned.symmetry import axis_rotations
 from pgpose.errors import RecordError, ShapeError
 
 #: Record extra holding the weights.
@@ -37,21 +39,32 @@ class Prediction:
 
 
 class CorrNetModel:
-    """A trained CorrNet with its coordinate normalisation.
+    """A trained CorrNet (or an ensemble of them) with its coordinate normalisation.
 
     Args:
-        weights: the content of ``corrnet.pt`` (see :func:`train_corrnet`).
+        weights: the content of ``corrnet.pt`` (see :func:`train_corrnet`): ``state_dict``, and
+            ``members``, the state dicts of further networks whose predictions are combined with
+            it (:mod:`.ensemble`).
     """
 
     def __init__(self, weights: dict[str, Any]) -> None:
         cfg = weights["config"]
         self.size = int(cfg["size"])
-        self.net = CorrNet(int(cfg["width"]))
-        self.net.load_state_dict(weights["state_dict"])
-        self.net.eval()
+        self.nets = []
+        for state in [weights["state_dict"], *weights.get("members", [])]:
+            net = CorrNet(int(cfg["width"]))
+            net.load_state_dict(state)
+            self.nets.append(net.eval())
         self.centre = np.asarray(weights["centre"], np.float64)
         self.half = np.asarray(weights["half_extent"], np.float64)
         self.symmetric = bool(weights["symmetric"])
+        axis = int(weights.get("axis", 2))
+        self._rotations = axis_rotations(axis, ALIGN_STEPS) if self.symmetric and len(self.nets) > 1 else None
+
+    @property
+    def net(self) -> CorrNet:
+        """The first (or only) network."""
+        return self.nets[0]
 
     @classmethod
     def from_record(cls, record: Any) -> CorrNetModel:
@@ -90,12 +103,17 @@ class CorrNetModel:
         torch.set_num_threads(1)  # one small image: a single thread is fastest, and robust on a busy machine
         try:
             with torch.no_grad():
-                out = self.net(x)
+                outs = [net(x) for net in self.nets]
+                p = torch.sigmoid(torch.cat([o["mask"] for o in outs]))
+                coords = torch.cat([o["coords"] for o in outs])
+                if self._rotations is not None:
+                    coords = align_to_first(coords, p, self._rotations, torch.tensor(self.half, dtype=torch.float32))
+                p, coords, ls = combine(p, coords, torch.cat([o["log_scale"] for o in outs]))
         finally:
             torch.set_num_threads(threads)
-        prob = torch.sigmoid(out["mask"][0]).numpy()
-        c = out["coords"][0].permute(1, 2, 0).double().numpy() * self.half + self.centre
-        ls = out["log_scale"][0].numpy()
+        prob = p.numpy()
+        c = coords.permute(1, 2, 0).double().numpy() * self.half + self.centre
+        ls = ls.numpy()
         gh, gw = prob.shape
         jj, ii = np.meshgrid(np.arange(gw), np.arange(gh))
         # output pixel (i, j) covers network pixels [STRIDE j, STRIDE (j+1)); network u = image u * w / W

@@ -20,6 +20,7 @@ from pgpose.correspondences.learned.bank import (
     sample_views,
 )
 from pgpose.correspondences.learned.config import CorrNetConfig
+from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, align_to_first, combine
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
 from pgpose.correspondences.learned.precision import autocast, resolve_precision
@@ -34,7 +35,7 @@ WEIGHTS_VERSION = 1
 def _check(cfg: CorrNetConfig) -> None:
     if cfg.size % DIVISOR or cfg.size < DIVISOR:
         raise ConfigError(f"corrnet.size must be a positive multiple of {DIVISOR}, got {cfg.size}")
-    for name in ("bank_views", "iterations", "batch_size", "pool_size", "threads", "sym_steps", "width"):
+    for name in ("bank_views", "iterations", "batch_size", "pool_size", "threads", "sym_steps", "width", "members"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"corrnet.{name} must be at least 1, got {getattr(cfg, name)}")
     if not 0.0 <= cfg.clutter_fraction <= 0.4:
@@ -46,6 +47,39 @@ def _mask_iou(logits: torch.Tensor, target: torch.Tensor) -> float:
     p = logits > 0
     t = target > 0.5
     return float(((p & t).sum((1, 2)).float() / (p | t).sum((1, 2)).clamp_min(1).float()).mean())
+
+
+def _state(net: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.clone().contiguous() for k, v in net.state_dict().items()}
+
+
+def _validate(nets: list[CorrNet], val: dict[str, torch.Tensor], rots: torch.Tensor | None, scale: torch.Tensor,
+              axis: int) -> dict[str, Any]:
+    """Validation mask IoU and coordinate L1 of the (combined) networks on held-out crops; with
+    several members also each member's L1 (``val_member_coord_l1``)."""
+    vm, vc, vv = downsample_targets(val["mask"], val["coords"], STRIDE)
+    image = val["image"].contiguous(memory_format=torch.channels_last)
+    outs = []
+    with torch.no_grad():
+        for n in nets:
+            n.eval()
+            outs.append(n(image))
+    member_l1 = [float(coord_loss(o["coords"], o["log_scale"], vc, vv, rots, scale)[1]) for o in outs]
+    if len(outs) == 1:
+        return {"val_mask_iou": _mask_iou(outs[0]["mask"], vm), "val_coord_l1": member_l1[0]}
+    align = axis_rotations(axis, ALIGN_STEPS) if rots is not None else None
+    logit, coords, log_scale = [], [], []
+    for i in range(image.shape[0]):
+        p = torch.sigmoid(torch.stack([o["mask"][i] for o in outs]))
+        c = torch.stack([o["coords"][i] for o in outs])
+        if align is not None:
+            c = align_to_first(c, p, align, scale)
+        p, c, s = combine(p, c, torch.stack([o["log_scale"][i] for o in outs]))
+        logit.append(torch.logit(p.clamp(1e-6, 1 - 1e-6)))
+        coords.append(c)
+        log_scale.append(s)
+    l1 = float(coord_loss(torch.stack(coords), torch.stack(log_scale), vc, vv, rots, scale)[1])
+    return {"val_mask_iou": _mask_iou(torch.stack(logit), vm), "val_coord_l1": l1, "val_member_coord_l1": member_l1}
 
 
 def schedule_progress(step: int, planned: int, elapsed: float, max_seconds: float, slack: float = 0.05) -> float:
@@ -144,55 +178,61 @@ def train_corrnet(
             vrng = np.random.default_rng([seed, 21])
             val = make_batch(bank, vrng.integers(len(bank), size=cfg.val_views), pool, vrng,
                              relight_p=1.0, occlude_p=cfg.occlude_p, strength=cfg.augment)
-            net = CorrNet(cfg.width).to(memory_format=torch.channels_last)
-            opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+            nets = [CorrNet(cfg.width).to(memory_format=torch.channels_last)]
+            for k in range(1, cfg.members):  # further members: their own initial weights, the same crops
+                with torch.random.fork_rng(devices=[]):
+                    torch.manual_seed(int(np.random.default_rng([seed, 24, k]).integers(2**31)))
+                    nets.append(CorrNet(cfg.width).to(memory_format=torch.channels_last))
+            opts = [torch.optim.Adam(n.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay) for n in nets]
             rots = axis_rotations(axis, cfg.sym_steps) if symmetric else None
             scale = torch.tensor(half, dtype=torch.float32)
-            net.train()
+            for n in nets:
+                n.train()
             t_loop = time.perf_counter()
             logs: dict[str, float] = {}
             it = timed_steps = 0
             for it in range(1, cfg.iterations + 1):
                 done = schedule_progress(it - 1, cfg.iterations, time.perf_counter() - t_loop, cfg.max_seconds)
                 timed_steps += done > (it - 1) / cfg.iterations
-                for group in opt.param_groups:
-                    group["lr"] = cfg.lr * cosine_factor(done)
                 b = make_batch(bank, rng.integers(len(bank), size=cfg.batch_size), pool, rng,
                                relight_p=cfg.relight_p, occlude_p=cfg.occlude_p, strength=cfg.augment)
                 mask, coords, valid = downsample_targets(b["mask"], b["coords"], STRIDE)
-                with autocast(precision):
-                    out = net(b["image"].contiguous(memory_format=torch.channels_last))
-                out = {k: v.float() for k, v in out.items()}
-                lm = mask_loss(out["mask"], mask)
-                lc, l1 = coord_loss(out["coords"], out["log_scale"], coords, valid, rots, scale)
-                loss = lm + lc
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                logs = {"loss": float(loss.detach()), "mask": float(lm.detach()), "coord_l1": float(l1)}
+                image = b["image"].contiguous(memory_format=torch.channels_last)
+                for k, (net, opt) in enumerate(zip(nets, opts)):
+                    for group in opt.param_groups:
+                        group["lr"] = cfg.lr * cosine_factor(done)
+                    with autocast(precision):
+                        out = net(image)
+                    out = {key: v.float() for key, v in out.items()}
+                    lm = mask_loss(out["mask"], mask)
+                    lc, l1 = coord_loss(out["coords"], out["log_scale"], coords, valid, rots, scale)
+                    loss = lm + lc
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    opt.step()
+                    if k == 0:
+                        logs = {"loss": float(loss.detach()), "mask": float(lm.detach()), "coord_l1": float(l1)}
                 if progress is not None:
                     progress(total - cfg.iterations + it, total, logs)
                 if cfg.max_seconds > 0 and time.perf_counter() - t_loop > cfg.max_seconds:
                     break
             loop_s = time.perf_counter() - t_loop
-            net.eval()
-            with torch.no_grad():
-                vm, vc, vv = downsample_targets(val["mask"], val["coords"], STRIDE)
-                vo = net(val["image"].contiguous(memory_format=torch.channels_last))
-                _, vl1 = coord_loss(vo["coords"], vo["log_scale"], vc, vv, rots, scale)
-                viou = _mask_iou(vo["mask"], vm)
+            val_stats = _validate(nets, val, rots, scale, axis)
     finally:
         torch.set_num_threads(threads)
-    net = net.to(memory_format=torch.contiguous_format)
+    nets = [n.to(memory_format=torch.contiguous_format) for n in nets]
+    net = nets[0]
     weights = {
         "version": WEIGHTS_VERSION,
-        "state_dict": {k: v.clone().contiguous() for k, v in net.state_dict().items()},
+        "state_dict": _state(net),
         "config": _config.to_dict(cfg),
         "centre": [float(x) for x in centre],
         "half_extent": [float(x) for x in half],
         "symmetric": bool(symmetric),
         "axis": int(axis),
     }
+    if len(nets) > 1:
+        weights["members"] = [_state(n) for n in nets[1:]]
     stats = {
         "iterations": it,
         "iterations_planned": cfg.iterations,
@@ -201,9 +241,9 @@ def train_corrnet(
         "loop_seconds": loop_s,
         "iterations_per_second": it / max(loop_s, 1e-9),
         "parameters": num_parameters(net),
+        "members": len(nets),
         "final": logs,
-        "val_mask_iou": viou,
-        "val_coord_l1": float(vl1),
+        **val_stats,
         "stopped_early": it < cfg.iterations,
         "time_scheduled_steps": int(timed_steps),
         "precision": precision,
