@@ -140,8 +140,10 @@ def train_corrnet(
             rendered here (:func:`~.bank.reference_bank`).
 
     Returns:
-        ``(weights, stats)``: the ``corrnet.pt`` content (state dict, config, normalisation,
-        symmetry) and JSON-friendly training statistics.
+        ``(weights, stats)``: the ``corrnet.pt`` content (the first network's state dict, with
+        ``cfg.members > 1`` the others' as ``members``, config, normalisation, symmetry) and
+        JSON-friendly training statistics (``parameters`` per network; ``val_coord_l1`` of the
+        combined networks, with ``val_member_coord_l1`` each one's).
     """
     cfg = cfg or CorrNetConfig()
     _check(cfg)
