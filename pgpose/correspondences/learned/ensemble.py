@@ -74,3 +74,24 @@ def combine(prob: torch.Tensor, coords: torch.Tensor, log_scale: torch.Tensor) -
     spread = (coords - c[None]).abs().sum(1).mean(0)
     ls = torch.log(torch.exp(s).mean(0) + spread)
     return prob.mean(0), c, ls
+
+
+def combine_outputs(outs: list[dict[str, torch.Tensor]], index: int, rotations: torch.Tensor | None,
+                    scale: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """One image's prediction from the members' raw network outputs.
+
+    Args:
+        outs: each member's CorrNet output (``mask`` logits, normalised ``coords``, ``log_scale``).
+        index: the image of the batch.
+        rotations: rotations about the symmetry axis to align members with, or None (an
+            asymmetric object).
+        scale: (3,) per-axis normalisation of the coordinates.
+
+    Returns:
+        ``(prob (h, w), coords (3, h, w), log_scale (h, w))`` as :func:`combine` gives them.
+    """
+    prob = torch.sigmoid(torch.stack([o["mask"][index] for o in outs]))
+    coords = torch.stack([o["coords"][index] for o in outs])
+    if rotations is not None and len(outs) > 1:
+        coords = align_to_first(coords, prob, rotations, scale)
+    return combine(prob, coords, torch.stack([o["log_scale"][index] for o in outs]))

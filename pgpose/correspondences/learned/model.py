@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import torch
 
-from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, align_to_first, combine
+from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, combine_outputs
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet
 from pgpose.correspondences.learned.symmetry import axis_rotations
 from pgpose.errors import RecordError, ShapeError
@@ -60,6 +60,7 @@ class CorrNetModel:
         self.symmetric = bool(weights["symmetric"])
         axis = int(weights.get("axis", 2))
         self._rotations = axis_rotations(axis, ALIGN_STEPS) if self.symmetric and len(self.nets) > 1 else None
+        self._scale = torch.tensor(self.half, dtype=torch.float32)
 
     @property
     def net(self) -> CorrNet:
@@ -103,12 +104,7 @@ class CorrNetModel:
         torch.set_num_threads(1)  # one small image: a single thread is fastest, and robust on a busy machine
         try:
             with torch.no_grad():
-                outs = [net(x) for net in self.nets]
-                p = torch.sigmoid(torch.cat([o["mask"] for o in outs]))
-                coords = torch.cat([o["coords"] for o in outs])
-                if self._rotations is not None:
-                    coords = align_to_first(coords, p, self._rotations, torch.tensor(self.half, dtype=torch.float32))
-                p, coords, ls = combine(p, coords, torch.cat([o["log_scale"] for o in outs]))
+                p, coords, ls = combine_outputs([net(x) for net in self.nets], 0, self._rotations, self._scale)
         finally:
             torch.set_num_threads(threads)
         prob = p.numpy()

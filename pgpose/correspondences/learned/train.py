@@ -20,7 +20,7 @@ from pgpose.correspondences.learned.bank import (
     sample_views,
 )
 from pgpose.correspondences.learned.config import CorrNetConfig
-from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, align_to_first, combine
+from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, combine_outputs
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
 from pgpose.correspondences.learned.precision import autocast, resolve_precision
@@ -70,11 +70,7 @@ def _validate(nets: list[CorrNet], val: dict[str, torch.Tensor], rots: torch.Ten
     align = axis_rotations(axis, ALIGN_STEPS) if rots is not None else None
     logit, coords, log_scale = [], [], []
     for i in range(image.shape[0]):
-        p = torch.sigmoid(torch.stack([o["mask"][i] for o in outs]))
-        c = torch.stack([o["coords"][i] for o in outs])
-        if align is not None:
-            c = align_to_first(c, p, align, scale)
-        p, c, s = combine(p, c, torch.stack([o["log_scale"][i] for o in outs]))
+        p, c, s = combine_outputs(outs, i, align, scale)
         logit.append(torch.logit(p.clamp(1e-6, 1 - 1e-6)))
         coords.append(c)
         log_scale.append(s)
@@ -200,9 +196,10 @@ def train_corrnet(
                                relight_p=cfg.relight_p, occlude_p=cfg.occlude_p, strength=cfg.augment)
                 mask, coords, valid = downsample_targets(b["mask"], b["coords"], STRIDE)
                 image = b["image"].contiguous(memory_format=torch.channels_last)
+                lr = cfg.lr * cosine_factor(done)
                 for k, (net, opt) in enumerate(zip(nets, opts)):
                     for group in opt.param_groups:
-                        group["lr"] = cfg.lr * cosine_factor(done)
+                        group["lr"] = lr
                     with autocast(precision):
                         out = net(image)
                     out = {key: v.float() for key, v in out.items()}
