@@ -27,7 +27,7 @@ def build(
     again continues from the last checkpoint.
     """
     from pgpose.build import apply_profile, build_object, check_same_reference, record_key
-    from pgpose.correspondences.learned.stage import early_stop_note
+    from pgpose.correspondences.learned.stage import early_stop_note, training_summary
 
     obj = find_object(data, object_name)
     st = open_store(store)
@@ -60,6 +60,9 @@ def build(
                           f"--force fits again)")
     err_console.print(f"gaussians: {rec.gaussians.num}  points: {len(rec.points) if rec.points is not None else 0}  "
                       f"planes: {len(rec.planes) if rec.planes is not None else 0}")
+    summary = training_summary(rec.path)
+    if summary:
+        err_console.print(summary)
     note = early_stop_note(rec.path)
     if note:
         err_console.print(f"[yellow]warning[/] {note}")

@@ -34,6 +34,7 @@ def test_build_then_reuse_and_warn_on_a_capped_network(tiny_object, tiny_overrid
     assert main(["build", "--data", str(tiny_object), "--store", store, "--profile", "quick", *capped]) == 0
     err = " ".join(capsys.readouterr().err.split())
     assert "warning" in err and "corrnet.max_seconds" in err and "of 50 steps" in err
+    assert "correspondence network: 1 (" in err  # how many networks, in which precision
     assert "fit reused from record" in err  # only a stage changed: the first record's Gaussians
 
 

@@ -333,6 +333,31 @@ def test_training_an_ensemble(gaussians, tiny_weights, symmetric):
         train_corrnet(gaussians, BOX, ref_poses(), False, dataclasses.replace(TINY, members=0), seed=0)
 
 
+def test_auto_members_train_one_network_in_float32(gaussians, tiny_weights):
+    cfg = dataclasses.replace(TINY, members="auto", precision="float32")
+    weights, stats = train_corrnet(gaussians, BOX, ref_poses(), False, cfg, seed=0)
+    assert stats["members"] == 1 and "members" not in weights and weights["config"]["members"] == "auto"
+    if tiny_weights[1]["precision"] == "float32":  # the same network as members=1
+        w0 = tiny_weights[0]["state_dict"]
+        assert all(torch.equal(w0[k], weights["state_dict"][k]) for k in w0)
+
+
+def test_members_auto_follows_the_precision():
+    from pgpose.config import from_dict
+    from pgpose.correspondences.learned.config import AUTO_MEMBERS, resolve_members
+
+    assert CorrNetConfig().members == "auto"
+    assert resolve_members("auto", "bfloat16") == 2 and resolve_members("auto", "float32") == 1
+    assert AUTO_MEMBERS == {"bfloat16": 2, "float32": 1}
+    assert resolve_members(3, "float32") == 3 and resolve_members("2", "bfloat16") == 2
+    # from the command line: a count becomes an int, "auto" stays a string
+    assert from_dict(CorrNetConfig, {"members": "2"}).members == 2
+    assert from_dict(CorrNetConfig, {"members": "auto"}).members == "auto"
+    for bad in (0, -1, "two", True, None):
+        with pytest.raises(ConfigError, match="corrnet.members must be 'auto' or a count"):
+            resolve_members(bad, "float32")
+
+
 @pytest.mark.parametrize("precision", ["float32", "bfloat16"])
 def test_training_precisions(gaussians, precision):
     import dataclasses
@@ -585,3 +610,37 @@ def test_a_capped_training_ends_with_the_rate_decayed(gaussians, monkeypatch) ->
     _, free = train_corrnet(gaussians, BOX, ref_poses(), False, dataclasses.replace(TINY, iterations=3), seed=0)
     assert free["time_scheduled_steps"] == 0 and not free["stopped_early"]
 
+
+
+def test_early_stop_note(tmp_path):
+    import json
+
+    from pgpose.correspondences.learned.stage import early_stop_note
+
+    assert early_stop_note(tmp_path) is None  # a record without the network
+    stats = {"iterations": 700, "iterations_planned": 1300, "iterations_per_second": 2.1, "stopped_early": True,
+             "time_scheduled_steps": 600, "members": 1}
+    (tmp_path / "corrnet.json").write_text(json.dumps(stats))
+    one = early_stop_note(tmp_path)
+    assert "700 of 1300 steps" in one and "corrnet.max_seconds=0" in one and "corrnet.members=1" not in one
+    (tmp_path / "corrnet.json").write_text(json.dumps({**stats, "members": 2}))
+    two = early_stop_note(tmp_path)
+    assert "2 correspondence networks" in two and "corrnet.members=1" in two
+    (tmp_path / "corrnet.json").write_text(json.dumps({**stats, "stopped_early": False, "time_scheduled_steps": 0}))
+    assert early_stop_note(tmp_path) is None
+
+
+def test_training_summary(tmp_path):
+    import json
+
+    from pgpose.correspondences.learned.stage import training_summary
+
+    assert training_summary(tmp_path) is None
+    stats = {"iterations": 1300, "iterations_planned": 1300, "iterations_per_second": 4.74, "members": 1,
+             "precision": "float32", "val_coord_l1": 0.2871, "val_mask_iou": 0.917}
+    (tmp_path / "corrnet.json").write_text(json.dumps(stats))
+    line = training_summary(tmp_path)
+    assert line.startswith("correspondence network: 1 (float32)") and "1300 of 1300 steps at 4.7 steps/s" in line
+    assert "L1 0.287" in line and "IoU 0.92" in line
+    (tmp_path / "corrnet.json").write_text(json.dumps({**stats, "members": 2, "precision": "bfloat16"}))
+    assert training_summary(tmp_path).startswith("correspondence networks: 2 (bfloat16)")

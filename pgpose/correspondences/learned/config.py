@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pgpose.config import cfg_field
+from pgpose.errors import ConfigError
 
 
 @dataclass
@@ -22,11 +23,15 @@ class CorrNetConfig:
                                               "the photos take 0.6, procedural textures the rest")
     iterations: int = cfg_field(1300, "training iterations (Adam steps; ~0.17-0.2 s each on 2 idle cores in bfloat16, "
                                       "~0.2-0.3 s in float32)")
-    members: int = cfg_field(2, "networks trained side by side on the same crops from different initial weights, "
-                                "their predictions combined at inference (an ensemble, see "
-                                "pgpose.correspondences.learned.ensemble: 2 raised the PnP initial poses by 4-7 "
-                                "points); each adds its forward and backward passes to every step (2: ~1.3-1.8x "
-                                "the training time) and one network pass per query crop")
+    members: int | str = cfg_field("auto", "networks trained side by side on the same crops from different initial "
+                                          "weights, their predictions combined at inference (an ensemble, see "
+                                          "pgpose.correspondences.learned.ensemble: 2 raised the PnP initial poses "
+                                          "by 4-7 points where both train all their steps); each adds its forward "
+                                          "and backward passes to every step and one network pass per query crop; "
+                                          "auto: 2 where the training runs in bfloat16 (~1.8x the float32 speed, "
+                                          "so the pair's 1300 steps fit max_seconds), else 1 (in float32 on a "
+                                          "2-core CPU a pair gets ~770 of its steps inside the cap and comes out "
+                                          "worse than one network); the resolved count is in corrnet.json")
     batch_size: int = cfg_field(16, "crops per iteration")
     lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations, or over max_seconds "
                                 "where the time runs out first)")
@@ -49,3 +54,31 @@ class CorrNetConfig:
     precision: str = cfg_field("auto", "network arithmetic while training: float32, bfloat16 (autocast; ~1.8x faster "
                                        "where the CPU has native bfloat16) or auto (bfloat16 exactly there); "
                                        "the resolved value is in corrnet.json and decides the weights")
+
+
+#: ``corrnet.members="auto"``: networks trained where the training runs in bfloat16, and in float32.
+AUTO_MEMBERS = {"bfloat16": 2, "float32": 1}
+
+
+def resolve_members(members: int | str, precision: str) -> int:
+    """The number of networks to train for ``corrnet.members`` at a resolved ``precision``.
+
+    Args:
+        members: a positive count, or ``"auto"`` (:data:`AUTO_MEMBERS`: two networks where
+            bfloat16 makes the pair's steps fit the time budget, one in float32).
+        precision: ``"float32"`` or ``"bfloat16"`` (as resolved by
+            :func:`~pgpose.correspondences.learned.precision.resolve_precision`).
+
+    Raises:
+        ConfigError: ``members`` is neither ``"auto"`` nor a count of at least 1.
+    """
+    if isinstance(members, str):
+        if members.strip().lower() == "auto":
+            return AUTO_MEMBERS[precision]
+        try:
+            members = int(members)
+        except ValueError:
+            raise ConfigError(f"corrnet.members must be 'auto' or a count of at least 1, got {members!r}") from None
+    if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+        raise ConfigError(f"corrnet.members must be 'auto' or a count of at least 1, got {members!r}")
+    return members

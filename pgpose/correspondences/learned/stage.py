@@ -40,19 +40,39 @@ def corrnet_stage(ctx: BuildContext, cfg: CorrNetConfig) -> dict[str, Any]:
     return {WEIGHTS_FILE: weights, STATS_FILE: stats}
 
 
+def training_stats(record_dir: str | Path) -> dict[str, Any] | None:
+    """The record's ``corrnet.json`` (training statistics), None where the record has none."""
+    stats_file = Path(record_dir) / STATS_FILE
+    return json.loads(stats_file.read_text()) if stats_file.is_file() else None
+
+
+def training_summary(record_dir: str | Path) -> str | None:
+    """One line on the record's correspondence networks (how many, precision, steps, rate,
+    validation error), or None for a record without them."""
+    stats = training_stats(record_dir)
+    if stats is None:
+        return None
+    members = int(stats.get("members", 1))
+    return (f"correspondence network{'s' if members > 1 else ''}: {members} ({stats.get('precision', 'float32')}), "
+            f"{stats.get('iterations')} of {stats.get('iterations_planned')} steps at "
+            f"{stats.get('iterations_per_second', 0):.1f} steps/s, validation coordinate L1 "
+            f"{stats.get('val_coord_l1', float('nan')):.3f}, mask IoU {stats.get('val_mask_iou', float('nan')):.2f}")
+
+
 def early_stop_note(record_dir: str | Path) -> str | None:
     """A warning when the record's network training ran into its wall-clock cap (its learning
     rate decayed by time, or it stopped early), else None (also None for a record without the
     network)."""
-    stats_file = Path(record_dir) / STATS_FILE
-    if not stats_file.is_file():
+    stats = training_stats(record_dir)
+    if stats is None or not (stats.get("stopped_early") or stats.get("time_scheduled_steps")):
         return None
-    stats = json.loads(stats_file.read_text())
-    if not stats.get("stopped_early") and not stats.get("time_scheduled_steps"):
-        return None
-    return (f"the correspondence network ran into its wall-clock cap (corrnet.max_seconds): its learning rate "
-            f"decayed by time, not by steps, and it trained {stats.get('iterations')} of "
+    members = int(stats.get("members", 1))
+    what = "correspondence network" if members == 1 else f"{members} correspondence networks"
+    fewer = (f"; --set corrnet.members=1 trains one network instead of {members}, each step about {members} times as fast"
+             if members > 1 else "")
+    return (f"the {what} ran into the wall-clock cap (corrnet.max_seconds): the learning rate "
+            f"decayed by time, not by steps, and training took {stats.get('iterations')} of "
             f"{stats.get('iterations_planned')} steps "
-            f"({stats.get('iterations_per_second', 0):.1f} steps/s; is the machine busy?): its weights depend on this "
+            f"({stats.get('iterations_per_second', 0):.1f} steps/s; is the machine busy?): the weights depend on this "
             f"machine's speed and load, and another build with the same seed may differ. "
-            f"--set corrnet.max_seconds=0 trains every step.")
+            f"--set corrnet.max_seconds=0 trains every step{fewer}.")

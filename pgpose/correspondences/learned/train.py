@@ -19,7 +19,7 @@ from pgpose.correspondences.learned.bank import (
     render_bank,
     sample_views,
 )
-from pgpose.correspondences.learned.config import CorrNetConfig
+from pgpose.correspondences.learned.config import CorrNetConfig, resolve_members
 from pgpose.correspondences.learned.ensemble import ALIGN_STEPS, combine_outputs
 from pgpose.correspondences.learned.losses import coord_loss, downsample_targets, mask_loss
 from pgpose.correspondences.learned.network import DIVISOR, STRIDE, CorrNet, num_parameters
@@ -35,7 +35,7 @@ WEIGHTS_VERSION = 1
 def _check(cfg: CorrNetConfig) -> None:
     if cfg.size % DIVISOR or cfg.size < DIVISOR:
         raise ConfigError(f"corrnet.size must be a positive multiple of {DIVISOR}, got {cfg.size}")
-    for name in ("bank_views", "iterations", "batch_size", "pool_size", "threads", "sym_steps", "width", "members"):
+    for name in ("bank_views", "iterations", "batch_size", "pool_size", "threads", "sym_steps", "width"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"corrnet.{name} must be at least 1, got {getattr(cfg, name)}")
     if not 0.0 <= cfg.clutter_fraction <= 0.4:
@@ -128,7 +128,7 @@ def train_corrnet(
         symmetric: use the min-over-symmetries loss (see :mod:`.symmetry` for the axis rule).
         cfg: training configuration.
         seed: seed of every random choice (same seed, ``cfg.threads`` and resolved
-            ``cfg.precision`` -> same weights).
+            ``cfg.precision`` and ``cfg.members`` -> same weights).
         progress: ``(step, total, logs)`` callback; steps count bank renders then iterations.
         bank: a pre-rendered bank to reuse (else rendered here).
         references: ``(images, masks, K (V, 3, 3))`` of the real reference frames, whose poses
@@ -137,13 +137,15 @@ def train_corrnet(
 
     Returns:
         ``(weights, stats)``: the ``corrnet.pt`` content (the first network's state dict, with
-        ``cfg.members > 1`` the others' as ``members``, config, normalisation, symmetry) and
+        more than one member (``cfg.members``, resolved by
+        :func:`~.config.resolve_members`) the others' as ``members``, config, normalisation, symmetry) and
         JSON-friendly training statistics (``parameters`` per network; ``val_coord_l1`` of the
         combined networks, with ``val_member_coord_l1`` each one's).
     """
     cfg = cfg or CorrNetConfig()
     _check(cfg)
     precision = resolve_precision(cfg.precision)
+    members = resolve_members(cfg.members, precision)
     centre, extent = box_frame(box3d)
     half = extent / 2
     axis = symmetry_axis(box3d) if symmetric else -1
@@ -177,7 +179,7 @@ def train_corrnet(
             val = make_batch(bank, vrng.integers(len(bank), size=cfg.val_views), pool, vrng,
                              relight_p=1.0, occlude_p=cfg.occlude_p, strength=cfg.augment)
             nets = [CorrNet(cfg.width).to(memory_format=torch.channels_last)]
-            for k in range(1, cfg.members):  # further members: their own initial weights, the same crops
+            for k in range(1, members):  # further members: their own initial weights, the same crops
                 with torch.random.fork_rng(devices=[]):
                     torch.manual_seed(int(np.random.default_rng([seed, 24, k]).integers(2**31)))
                     nets.append(CorrNet(cfg.width).to(memory_format=torch.channels_last))
