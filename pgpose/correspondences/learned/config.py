@@ -30,7 +30,7 @@ class CorrNetConfig:
                                           "and backward passes to every step and one network pass per query crop; "
                                           "auto: 2 where the training runs in bfloat16 (~1.8x the float32 speed, "
                                           "so the pair's 1300 steps fit max_seconds), else 1 (in float32 on a "
-                                          "2-core CPU a pair gets ~770 of its steps inside the cap and comes out "
+                                          "2-core CPU a pair gets 630-810 of its 1300 steps inside the cap and comes out "
                                           "worse than one network); the resolved count is in corrnet.json")
     batch_size: int = cfg_field(16, "crops per iteration")
     lr: float = cfg_field(1e-3, "Adam learning rate (cosine-decayed to 5% over the iterations, or over max_seconds "
