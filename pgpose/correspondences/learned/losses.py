@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from pgpose.correspondences.learned.symmetry import symmetric_targets
+from pgpose.correspondences.learned.symmetry import normalised_rotations, symmetric_targets
 
 
 def mask_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -60,7 +60,7 @@ def coord_loss(pred: torch.Tensor, log_scale: torch.Tensor, target: torch.Tensor
             cands = symmetric_targets(sub_t, rotations, scale)  # (S, B, 3, h, w)
             err = ((sub_p[None] - cands).abs().sum(2) * sub_v[None]).sum((2, 3))  # (S, B)
             best = err.argmin(0)
-            m = (rotations * scale.view(1, 1, 3) / scale.view(1, 3, 1))[best]  # (B, 3, 3)
+            m = normalised_rotations(rotations, scale)[best]  # (B, 3, 3)
             target = torch.einsum("bij,bjhw->bihw", m, target)
     l1 = (pred - target).abs().sum(1)
     s = log_scale.clamp(-8, 4)

@@ -73,6 +73,15 @@ def axis_rotations(axis: int, steps: int) -> torch.Tensor:
     return out
 
 
+def normalised_rotations(rotations: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """Rotations about the axis as they act on normalised coordinates: ``diag(1/s) R diag(s)``.
+
+    Shape:
+        rotations (S, 3, 3), scale (3,) -> (S, 3, 3)
+    """
+    return rotations * scale.view(1, 1, 3) / scale.view(1, 3, 1)
+
+
 def symmetric_targets(target: torch.Tensor, rotations: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
     """Every symmetric equivalent of normalised coordinate maps.
 
@@ -92,5 +101,4 @@ def symmetric_targets(target: torch.Tensor, rotations: torch.Tensor, scale: torc
     """
     if target.dim() != 4 or target.shape[1] != 3:
         raise ShapeError(f"symmetric_targets: expected (B, 3, H, W) coordinates, got {tuple(target.shape)}")
-    m = rotations * scale.view(1, 1, 3) / scale.view(1, 3, 1)  # diag(1/s) R diag(s)
-    return torch.einsum("sij,bjhw->sbihw", m, target)
+    return torch.einsum("sij,bjhw->sbihw", normalised_rotations(rotations, scale), target)
