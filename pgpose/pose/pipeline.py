@@ -8,6 +8,8 @@ Steps of :meth:`PosePipeline.estimate`:
    the crop's K is exact (:mod:`pgpose.pose.crop`), so the pose found in the crop is the pose
    in the given image's camera;
 3. *init*: the variant's initialiser (``pnp`` with its retrieval fallback, or ``retrieval``);
+   where the pipeline segmented the query itself and the initial pose explains most of the
+   correspondences (``init_mask_agreement``), the crop is re-segmented with its silhouette;
 4. *refine*: the variant's refiner (``gs`` or ``none``) on each hypothesis (by default ranked
    after the coarse stages, the winner alone refined at the fine stage), the best kept; for an
    object with a spin axis (a mug), turns of it about that axis scored by silhouette
@@ -24,6 +26,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import cv2
 import numpy as np
 
 from pgpose.errors import ShapeError
@@ -166,6 +169,8 @@ class PosePipeline:
             return done(init.status, T_cam_obj=None, T_init=None, initializer=init_info, bbox=crop.bbox)
 
         t = time.perf_counter()
+        if mask is None and crop_mask is not None and self.settings.init_mask_agreement > 0:
+            crop_mask = self._init_mask(crop_img, crop.K, crop_mask, init, notes)
         ref = self._refine_best(crop_img, crop.K, crop_mask, init)
         if crop_mask is not None and ref.name != "none" and self.spin is not None:
             ref = self._check_spin(crop_img, crop.K, crop_mask, ref)
@@ -316,6 +321,31 @@ class PosePipeline:
         if rounds:
             ref.info = {**ref.info, "mask_rounds": rounds}
         return ref, mask
+
+    def _init_mask(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any, notes: list[str]) -> np.ndarray:
+        """The crop's mask re-segmented with the initial pose's silhouette (``init_mask_mode``:
+        GrabCut with it as the prior, or the mask clipped to it), where the initial pose explains
+        at least ``init_mask_agreement`` of the correspondences; otherwise, and where GrabCut did
+        not run or disagreed with the mask, ``mask`` itself. A note says when it changed."""
+        hyps = init.info.get("hypotheses") or []
+        agreement = hyps[0].get("agreement") if hyps else None
+        if agreement is None or agreement < self.settings.init_mask_agreement:
+            return mask
+        sil = self._silhouette_scorer().silhouette(init.T_cam_obj, K, mask.shape)
+        if sil is None:
+            return mask
+        band = int(self.settings.init_mask_band)
+        if self.settings.init_mask_mode == "clip":
+            k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
+            new = mask & (cv2.dilate(sil.astype(np.uint8), k) > 0)
+            ok = bool(new.any())
+        else:
+            new, ok = grabcut_with_silhouette(image, mask, sil, band=band)
+        if ok:
+            notes.append(f"mask re-segmented with the initial pose (agreement {agreement:.2f}, IoU with the first "
+                         f"{mask_iou(new, mask):.3f})")
+            return new
+        return mask
 
     def _match_kwargs(self, hypothesis: Any) -> dict[str, Any]:
         """``{"matches": ...}`` for the refiner where it takes them and ``hypothesis`` has them."""

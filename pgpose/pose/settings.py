@@ -18,6 +18,8 @@ from pgpose.registry import register
 
 #: When the pipeline ranks refined hypotheses (``PipelineConfig.hypothesis_stage``).
 HYPOTHESIS_STAGES = ("fine", "coarse")
+#: How the initial pose's silhouette re-segments the query (``PipelineConfig.init_mask_mode``).
+INIT_MASK_MODES = ("grabcut", "clip")
 
 
 @dataclass
@@ -50,6 +52,18 @@ class PipelineConfig:
                                     "0: the first mask stands; refined ADD(S), default-profile ablation objects + "
                                     "demo objects: 0 rounds 80.8 + 87.5 %, 1 round 80.8 + 90.6 %, 2 rounds 80.8 + "
                                     "90.6 % at 11 % more time per frame than 1)")
+    init_mask_agreement: float = cfg_field(0.7, "where the pipeline segmented the query itself and the initial pose "
+                                                "explains at least this share of the correspondences, the crop is "
+                                                "re-segmented with that pose's silhouette before the refinement, so a "
+                                                "mask that ran into the background does not pull the refiner off a "
+                                                "right initial pose (0: off; refined ADD(S), default-profile EPYC "
+                                                "records, ablation / held-out objects: off 83.3 / 80.0 %, 0.7 "
+                                                "85.8 / 80.0 %, 0.8 85.0 % ablation)")
+    init_mask_mode: str = cfg_field("grabcut", "'grabcut': GrabCut with the silhouette as the prior, as the mask rounds "
+                                               "(band init_mask_band); 'clip': the mask cut to the silhouette dilated "
+                                               "by init_mask_band, nothing added (same records: 84.2 / 80.0 %)")
+    init_mask_band: int = cfg_field(6, "width in working-crop pixels of the uncertain band around the initial pose's "
+                                       "silhouette in that re-segmentation (GrabCut at 4: 83.3 % ablation)")
     flip_check: float = cfg_field(0.3, "relit score (the share of the crop's appearance the render cannot explain "
                                        "under any directional light) above which a refined pose is compared with its "
                                        "near-symmetric turns (1 or more: never)")
@@ -97,6 +111,12 @@ class PipelineConfig:
         if self.hypothesis_stage not in HYPOTHESIS_STAGES:
             raise ConfigError(f"pipeline: hypothesis_stage must be one of {', '.join(HYPOTHESIS_STAGES)}, "
                               f"got {self.hypothesis_stage!r}")
+        if not 0.0 <= self.init_mask_agreement <= 1.0 or self.init_mask_band < 1:
+            raise ConfigError(f"pipeline: need 0 <= init_mask_agreement <= 1 and init_mask_band >= 1, got "
+                              f"{self.init_mask_agreement} and {self.init_mask_band}")
+        if self.init_mask_mode not in INIT_MASK_MODES:
+            raise ConfigError(f"pipeline: init_mask_mode must be one of {', '.join(INIT_MASK_MODES)}, "
+                              f"got {self.init_mask_mode!r}")
         if self.mask_rounds < 0:
             raise ConfigError(f"pipeline: mask_rounds must be >= 0, got {self.mask_rounds}")
         spin = {f.name: getattr(self, f.name) for f in fields(self) if f.name.startswith("spin_")}

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pgpose.errors import ConfigError
+from pgpose.initializers.base import InitResult
 from pgpose.pose import PosePipeline, cut, draw_pose, make_crop, mask_bbox, square_window, write_overlay
 from pgpose.pose.settings import PipelineConfig
 from pgpose.pose.toy import render_view
@@ -235,6 +236,34 @@ def test_mask_round_resegments_with_the_refined_silhouette(toy_record, frame) ->
     assert "mask_rounds" not in pipe.estimate(img, K, mask).to_dict()["refiner"]
     with pytest.raises(ConfigError, match="mask_rounds"):
         PosePipeline(toy_record, "full", mask_rounds=-1)
+
+
+@pytest.mark.parametrize("mode", ["grabcut", "clip"])
+def test_init_mask_round_cuts_what_the_initial_pose_does_not_cover(toy_record, frame, mode) -> None:
+    img, mask, K, T = frame
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset",
+                        overrides=[*FAST, "pipeline.init_mask_agreement=0.7", f"pipeline.init_mask_mode={mode}"])
+    crop = pipe.crop_for(K, mask_bbox(mask))
+    ci, cm = cut(img, crop), cut(mask, crop)
+    bled = cm.copy()
+    ys, xs = np.nonzero(cm)
+    bled[ys.max() - 3:ys.max() + 15, max(xs.min() - 20, 0):xs.max()] = True  # the mask runs into the background
+
+    def iou(a, b) -> float:
+        return float((a & b).sum() / (a | b).sum())
+
+    sure = InitResult(T, "pnp", info={"hypotheses": [{"pose": "pnp", "agreement": 0.9}]})
+    notes: list[str] = []
+    new = pipe._init_mask(ci, crop.K, bled, sure, notes)
+    assert iou(new, cm) > iou(bled, cm) + 0.05 and iou(new, cm) > 0.9
+    assert len(notes) == 1 and "agreement 0.90" in notes[0]
+    # an initial pose that explains too few correspondences, or none, leaves the mask alone
+    for hyps in ([{"pose": "pnp", "agreement": 0.5}], [{"pose": "retrieval", "agreement": None}], []):
+        unsure = InitResult(T, "pnp", info={"hypotheses": hyps})
+        assert (pipe._init_mask(ci, crop.K, bled, unsure, []) == bled).all()
+    for bad in ("pipeline.init_mask_agreement=1.5", "pipeline.init_mask_band=0", "pipeline.init_mask_mode=cut"):
+        with pytest.raises(ConfigError, match="init_mask"):
+            PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=[bad])
 
 
 def _half_turn(record, axis: int) -> np.ndarray:
