@@ -95,6 +95,7 @@ class PosePipeline:
         self.refiner.attach(record)
         self._refiner_takes_matches = accepts_matches(self.refiner)
         self._refiner_takes_again = accepts_keyword(self.refiner, "again")
+        self._refines = self.variant.components.get("refiner") != "none"  # the initial-pose mask serves the refiner
 
     def crop_for(self, K: np.ndarray, bbox: tuple[float, float, float, float]) -> Crop:
         """The working crop around ``bbox`` (image K ``(3, 3)``)."""
@@ -169,7 +170,7 @@ class PosePipeline:
             return done(init.status, T_cam_obj=None, T_init=None, initializer=init_info, bbox=crop.bbox)
 
         t = time.perf_counter()
-        if mask is None and crop_mask is not None and self.settings.init_mask_agreement > 0:
+        if mask is None and crop_mask is not None and self.settings.init_mask_agreement > 0 and self._refines:
             crop_mask = self._init_mask(crop_img, crop.K, crop_mask, init, notes)
         ref = self._refine_best(crop_img, crop.K, crop_mask, init)
         if crop_mask is not None and ref.name != "none" and self.spin is not None:

@@ -52,8 +52,8 @@ class PipelineConfig:
                                     "0: the first mask stands; refined ADD(S), default-profile ablation objects + "
                                     "demo objects: 0 rounds 80.8 + 87.5 %, 1 round 80.8 + 90.6 %, 2 rounds 80.8 + "
                                     "90.6 % at 11 % more time per frame than 1)")
-    init_mask_agreement: float = cfg_field(0.7, "where the pipeline segmented the query itself and the initial pose "
-                                                "explains at least this share of the correspondences, the crop is "
+    init_mask_agreement: float = cfg_field(0.7, "where the pipeline segmented the query itself, refines, and the "
+                                                "initial pose explains at least this share of the correspondences, the crop is "
                                                 "re-segmented with that pose's silhouette before the refinement, so a "
                                                 "mask that ran into the background does not pull the refiner off a "
                                                 "right initial pose (0: off; refined ADD(S), default-profile EPYC "

@@ -261,6 +261,7 @@ def test_init_mask_round_cuts_what_the_initial_pose_does_not_cover(toy_record, f
     for hyps in ([{"pose": "pnp", "agreement": 0.5}], [{"pose": "retrieval", "agreement": None}], []):
         unsure = InitResult(T, "pnp", info={"hypotheses": hyps})
         assert (pipe._init_mask(ci, crop.K, bled, unsure, []) == bled).all()
+    assert not PosePipeline(toy_record, "no-refiner", query_segmenter="dataset")._refines  # nothing to serve there
     for bad in ("pipeline.init_mask_agreement=1.5", "pipeline.init_mask_band=0", "pipeline.init_mask_mode=cut"):
         with pytest.raises(ConfigError, match="init_mask"):
             PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=[bad])
