@@ -15,8 +15,8 @@ Steps of :meth:`PosePipeline.estimate`:
    object with a spin axis (a mug), turns of it about that axis scored by silhouette
    (``spin_step_deg``, :mod:`pgpose.initializers.spin`); where the pipeline segmented the query
    itself, the mask rounds (re-segment with the refined silhouette, refine again);
-5. *flip check*: a refined pose whose render cannot explain the crop under any directional
-   light is compared with its near-symmetric turns (``flip_check``).
+5. *flip check* (off by default): a refined pose whose render cannot explain the crop under
+   any directional light is compared with its near-symmetric turns (``flip_check``).
 """
 
 from __future__ import annotations

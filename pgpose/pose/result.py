@@ -24,7 +24,7 @@ class PoseResult:
         notes: extra messages (which segmenter was used, fallbacks).
         quality: how well the pose explains the query: ``silhouette_iou``, the IoU of the
             silhouette rendered at the pose with the object mask it was refined against (absent
-            without a mask or a pose); ``relit``, where the flip check scored it, the share of
+            without a mask or a pose); ``relit`` (with a mask, as the IoU), the share of
             the crop's appearance the render cannot explain under any directional light;
             ``spin_spread_deg``, for an object with a spin axis (a mug), the largest turn about
             it whose outline fits the mask as well as the pose's, scored by the spin search

@@ -295,6 +295,9 @@ def test_flip_check_turns_a_pose_its_render_cannot_explain(toy_record, frame) ->
     right = pipe.refiner.refine(ci, crop.K, cm, T)
     kept, _ = pipe._check_flips(ci, crop.K, cm, right)
     assert kept is right and "flip_check" not in kept.info
+    # off by default: the wrong turn is left as it is, and no relit score is computed
+    default = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    assert default._check_flips(ci, crop.K, cm, wrong) == (wrong, None)
     with pytest.raises(ConfigError, match="flip_check"):
         PosePipeline(toy_record, "full", flip_margin=-0.1)
 
