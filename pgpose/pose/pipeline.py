@@ -26,7 +26,6 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import cv2
 import numpy as np
 
 from pgpose.errors import ShapeError
@@ -40,7 +39,7 @@ from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
 from pgpose.pose.settings import PipelineConfig
 from pgpose.refiners.base import accepts_keyword, accepts_matches
-from pgpose.segmenters.grabcut import grabcut_with_silhouette, mask_iou
+from pgpose.segmenters.grabcut import grabcut_with_silhouette, mask_iou, silhouette_band
 from pgpose.types import check_K
 from pgpose.variants import ResolvedVariant, resolve
 
@@ -337,8 +336,7 @@ class PosePipeline:
             return mask
         band = int(self.settings.init_mask_band)
         if self.settings.init_mask_mode == "clip":
-            k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
-            new = mask & (cv2.dilate(sil.astype(np.uint8), k) > 0)
+            new = mask & silhouette_band(sil, band)
             ok = bool(new.any())
         else:
             new, ok = grabcut_with_silhouette(image, mask, sil, band=band)

@@ -112,6 +112,12 @@ def grabcut_refine(
     return _run_grabcut(image, labels, base, iterations, min_agreement, seed)
 
 
+def silhouette_band(silhouette: np.ndarray, band: int) -> np.ndarray:
+    """The silhouette dilated by ``band`` pixels (a square neighbourhood). Shape: (H, W) -> (H, W) bool."""
+    k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
+    return cv2.dilate(np.asarray(silhouette, np.uint8), k) > 0
+
+
 def grabcut_with_silhouette(image: np.ndarray, mask: np.ndarray, silhouette: np.ndarray, band: int = 4,
                             iterations: int = 3, min_agreement: float = 0.5, seed: int = 0) -> tuple[np.ndarray, bool]:
     """Re-segment a crop with the object's rendered silhouette at an estimated pose as the prior.
@@ -148,9 +154,8 @@ def grabcut_with_silhouette(image: np.ndarray, mask: np.ndarray, silhouette: np.
                          f"got {image.shape}, {mask.shape} and {sil.shape}")
     if not sil.any() or not mask.any():
         return mask, False
-    k = np.ones((2 * band + 1, 2 * band + 1), np.uint8)
-    near = cv2.dilate(sil.astype(np.uint8), k) > 0
-    core = cv2.erode((sil & mask).astype(np.uint8), k) > 0
+    near = silhouette_band(sil, band)
+    core = cv2.erode((sil & mask).astype(np.uint8), np.ones((2 * band + 1, 2 * band + 1), np.uint8)) > 0
     labels = np.full(mask.shape, cv2.GC_BGD, np.uint8)
     labels[near] = cv2.GC_PR_BGD
     labels[near & mask] = cv2.GC_PR_FGD
