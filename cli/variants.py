@@ -22,12 +22,10 @@ def variants(
         return
     console = Console()
     table = Table(title="named variants (pgpose ablate --variant NAME)")
-    table.add_column("variant", style="bold")
-    for slot in _variants.COMPOSITE_SLOTS:
-        table.add_column(slot)
-    table.add_column("overrides")
+    table.add_column("variant", style="bold", no_wrap=True)
+    table.add_column("repr+init+refiner", no_wrap=True)
     table.add_column("status")
-    table.add_column("description")
+    table.add_column("description (and the overrides that define it)", overflow="fold")
     for name, spec in _variants.NAMED.items():
         comps = {**_variants.DEFAULTS, **spec.components}
         try:
@@ -35,9 +33,9 @@ def variants(
             status = "[green]ready[/]"
         except PgposeError as e:
             status = f"[yellow]unavailable: {e}[/]"
-        table.add_row(
-            name, *(comps[s] for s in _variants.COMPOSITE_SLOTS), " ".join(spec.overrides) or "-", status, spec.description
-        )
+        # overrides one per line and folded, never cut: they are the variant's definition
+        sets = "".join(f"\n[dim]--set {o}[/]" for o in spec.overrides)
+        table.add_row(name, "+".join(comps[s] for s in _variants.COMPOSITE_SLOTS), status, spec.description + sets)
     console.print(table)
     console.print("Composite strings such as [bold]pgs+pnp+gs[/] and [bold]--set slot.field=value[/] overrides are accepted everywhere a variant is.")
 
