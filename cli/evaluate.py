@@ -36,6 +36,9 @@ def print_summary(console: Console, summary: dict, title: str, n_seeds: int) -> 
         t.add_row(label, *(fmt(summary["objects"][o][f"{tag}/adds_0.1d"]) for o in objs), fmt(summary["average"][f"{tag}/adds_0.1d"]))
     for key in ("5cm5deg", "proj2d_5px"):
         t.add_row(f"refined {key}", *(fmt(summary["objects"][o][f"refined/{key}"]) for o in objs), fmt(summary["average"][f"refined/{key}"]))
+    sym = [o for o in objs if summary["objects"][o].get("symmetric")]
+    if sym:
+        t.caption = f"{', '.join(sym)}: symmetric (ADD-S; cm-degree and Proj2D against the nearest symmetric equivalent)"
     console.print(t)
 
 

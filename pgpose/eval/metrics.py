@@ -6,6 +6,12 @@ kind ``metric`` so that evaluation code can look them up by name.
 
 References: Hodan et al., "On Evaluation of 6D Object Pose Estimation" (ECCVW 2016) and the
 BOP toolkit (``add``, ``adi``, ``re``, ``te``, ``proj``).
+
+For a symmetric object (a ``symmetric`` flag, no symmetry group given) the rotation,
+translation and projection errors of :func:`pose_errors` are taken against :func:`symmetric_equivalent`: the
+ground-truth pose turned by the object's own symmetry to the one nearest the estimate, found by
+fitting the model from the estimate onto the ground-truth points. So a bottle turned about its
+axis has no rotation error, as it has no ADD-S error.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pgpose.errors import ShapeError
+from pgpose.geometry.rigid import rigid_fit
 from pgpose.registry import register
 
 
@@ -107,6 +114,51 @@ def proj(R_est: np.ndarray, t_est: np.ndarray, R_gt: np.ndarray, t_gt: np.ndarra
     return float(np.linalg.norm(p_est - p_gt, axis=1).mean())
 
 
+def symmetric_equivalent(R_est: np.ndarray, t_est: np.ndarray, R_gt: np.ndarray, t_gt: np.ndarray, pts: np.ndarray,
+                         iterations: int = 30, tolerance: float = 0.02) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The ground-truth pose made equivalent by the object's symmetry and nearest the estimate.
+
+    The model points, starting at the estimate, are fitted onto the ground-truth points by ICP
+    (closest points, then the best rigid fit, ``iterations`` times). Where the fit ends with
+    the model lying on itself (the mean closest-point distance, both ways, at most ``tolerance``
+    times the points' extent; the points' spacing keeps it above 0 even on a true symmetry) the
+    fitted pose is one of the object's symmetries applied to the ground truth; otherwise the
+    fit found no symmetry there and the ground truth is returned as it is.
+
+    Args:
+        R_est, t_est: estimated pose, shapes (3, 3) and (3,).
+        R_gt, t_gt: ground-truth pose, shapes (3, 3) and (3,).
+        pts: (N, 3) model points.
+        iterations: ICP steps at most.
+        tolerance: largest mean closest-point distance of an equivalent pose, as a fraction of
+            the points' diameter (the largest extent of their bounding box).
+
+    Returns:
+        ``(R, t, found)``: the equivalent ground-truth pose and whether the fit found one
+        (False: ``(R_gt, t_gt)`` unchanged).
+    """
+    R_est, t_est = _check(R_est, t_est, "estimate")
+    R_gt, t_gt = _check(R_gt, t_gt, "ground truth")
+    pts = _check_pts(pts)
+    target = transform_pts(pts, R_gt, t_gt)
+    tree = cKDTree(target)
+    R, t = R_est.copy(), t_est.copy()
+    for _ in range(iterations):
+        _, j = tree.query(transform_pts(pts, R, t), k=1)
+        R_new, t_new = rigid_fit(pts, target[j])
+        done = np.abs(R_new - R).max() < 1e-9 and np.abs(t_new - t).max() < 1e-12
+        R, t = R_new, t_new
+        if done:
+            break
+    # the fitted pose lies on the ground truth's points both ways (ADD-S), not only where it was put
+    d_fwd, _ = tree.query(transform_pts(pts, R, t), k=1)
+    d_back, _ = cKDTree(transform_pts(pts, R, t)).query(target, k=1)
+    size = float(np.ptp(pts, axis=0).max())
+    if max(d_fwd.mean(), d_back.mean()) > tolerance * size:
+        return R_gt, t_gt, False
+    return R, t, True
+
+
 def add_s_correct(error: float, diameter: float, fraction: float = 0.1) -> bool:
     """ADD(S)@``fraction``d: whether ``error`` is below ``fraction * diameter``."""
     return bool(error < fraction * diameter)
@@ -136,7 +188,8 @@ def pose_errors(
         pts: (N, 3) model points in metres.
         K: (3, 3) intrinsics of the image the pose refers to.
         diameter: object diameter in metres.
-        symmetric: use ADD-S instead of ADD.
+        symmetric: use ADD-S instead of ADD, and measure the rotation, translation and
+            projection errors against :func:`symmetric_equivalent` of the ground truth.
 
     Returns:
         ``adds`` (ADD or ADD-S in metres, per ``symmetric``), ``add``, ``re_deg``, ``te_cm``,
@@ -148,6 +201,8 @@ def pose_errors(
     Re, tE, Rg, tg = T_est[:3, :3], T_est[:3, 3], T_gt[:3, :3], T_gt[:3, 3]
     e_add = add(Re, tE, Rg, tg, pts)
     e_adds = adi(Re, tE, Rg, tg, pts) if symmetric else e_add
+    if symmetric:  # the cm-degree and projection errors against the equivalent ground truth, as ADD-S is
+        Rg, tg, _ = symmetric_equivalent(Re, tE, Rg, tg, pts)
     e_proj = proj(Re, tE, Rg, tg, K, pts)
     out: dict[str, float | bool] = {
         "adds": e_adds,

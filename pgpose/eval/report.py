@@ -46,7 +46,10 @@ def table1_markdown(summary: dict[str, Any], variant: str, n_seeds: int) -> str:
         s = summary["objects"][o]
         rows.append(f"| {o} | " + " | ".join(_pm(s[f"refined/{k}"], n_seeds) for k in keys) + f" | {s['frames']} | {s['failed']} |")
     rows.append("| Avg. | " + " | ".join(_pm(summary["average"][f"refined/{k}"], n_seeds) for k in keys) + " | | |")
-    return out + "\n".join(rows) + "\n"
+    sym = [o for o in objs if summary["objects"][o].get("symmetric")]
+    note = (f"\n{', '.join(sym)}: symmetric, so these errors are taken against the ground truth turned by the "
+            "object's symmetry to the pose nearest the estimate, as ADD-S is.\n") if sym else ""
+    return out + "\n".join(rows) + "\n" + note
 
 
 def rows_csv(rows: Sequence[dict[str, Any]]) -> str:

@@ -153,7 +153,9 @@ def evaluate_object(
     with_overlay = set(frame_subset(len(frames), settings.overlays)) if overlay_dir is not None and settings.overlays > 0 else set()
     digest = run_digest(resolved.to_dict(), rec.path.name, settings.query_masks)
     keys = [f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}|{digest}" for seq, fr in frames]
-    rows: dict[int, dict[str, Any]] = {k: journal.done[key] for k, key in enumerate(keys) if key in journal.done}
+    # rows of an earlier run are scored again, so one table never mixes two versions of the metrics
+    rows: dict[int, dict[str, Any]] = {k: score_row(journal.done[key], pts) for k, key in enumerate(keys)
+                                       if key in journal.done}
     todo = [k for k in range(len(frames)) if k not in rows]
 
     def report() -> None:
@@ -169,15 +171,7 @@ def evaluate_object(
             "diameter": obj.diameter, "T_gt": fr.T_cam_obj.tolist(), "T_init": est["T_init"], "T_est": est["T_est"],
             "K": fr.K.tolist(), **est["info"],
         }
-        for tag, T in (("init", est["T_init"]), ("refined", est["T_est"])):
-            if T is None:
-                row[tag] = None
-            else:
-                row[tag] = _errors(pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter, obj.symmetric))
-        for tag, T, part in (("init_best", est["T_init"], "initializer"), ("refined_best", est["T_est"], "refiner")):
-            hyps = (row.get(part) or {}).get("hypotheses") or []
-            row[tag] = best_hypothesis([T, *(h.get("T_cam_obj") for h in hyps)], fr.T_cam_obj, pts, fr.K, obj.diameter,
-                                       obj.symmetric)
+        score_row(row, pts)
         journal.add(row)
         rows[k] = row
         if k in with_overlay:
@@ -210,6 +204,33 @@ def run_digest(resolved: dict[str, Any], record_key: str, query_masks: str) -> s
     blob = json.dumps({"variant": resolved, "record": record_key, "query_masks": query_masks}, sort_keys=True,
                       default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:10]
+
+
+def score_row(row: dict[str, Any], pts: np.ndarray) -> dict[str, Any]:
+    """Score a journal row's poses (in place; returned too).
+
+    Args:
+        row: a journal row with ``T_gt``, ``K``, ``diameter``, ``symmetric``, ``T_init`` and
+            ``T_est`` (None where there was no pose), and the ``initializer`` / ``refiner``
+            summaries whose ``hypotheses`` carry ``T_cam_obj``.
+        pts: (N, 3) model points in metres.
+
+    Returns:
+        ``row`` with ``init`` and ``refined`` set to :func:`~pgpose.eval.metrics.pose_errors`
+        of the initial and final poses (None without one), and ``init_best`` /
+        ``refined_best`` to :func:`best_hypothesis` of each with its stage's hypotheses.
+    """
+    if any(k not in row for k in ("T_gt", "K", "diameter", "symmetric")):
+        return row  # a row of a journal older than these fields keeps the scores it was written with
+    T_gt, K = np.asarray(row["T_gt"], np.float64), np.asarray(row["K"], np.float64)
+    diameter, symmetric = float(row["diameter"]), bool(row["symmetric"])
+    for tag, key in (("init", "T_init"), ("refined", "T_est")):
+        T = row.get(key)
+        row[tag] = None if T is None else _errors(pose_errors(np.asarray(T, np.float64), T_gt, pts, K, diameter, symmetric))
+    for tag, key, part in (("init_best", "T_init", "initializer"), ("refined_best", "T_est", "refiner")):
+        hyps = (row.get(part) or {}).get("hypotheses") or []
+        row[tag] = best_hypothesis([row.get(key), *(h.get("T_cam_obj") for h in hyps)], T_gt, pts, K, diameter, symmetric)
+    return row
 
 
 def _errors(errs: dict[str, Any]) -> dict[str, float | bool]:
@@ -280,6 +301,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         res: dict[str, Any] = {f"{tag}/{key}": stat([rate(of(o, s), tag, key) for s in seeds]) for tag, key in rated}
         rs = [r for r in rows if r["object"] == o]
         res["frames"] = len(rs) // max(len(seeds), 1)
+        res["symmetric"] = any(bool(r.get("symmetric")) for r in rs)
         res["failed"] = sum(1 for r in rs if r["status"] != "ok")
         tim = [r.get("timings") or {} for r in rs]
         for stage in sorted({k for t in tim for k in t}):

@@ -18,6 +18,7 @@ import torch
 
 from pgpose.errors import ShapeError
 from pgpose.eval.metrics import re
+from pgpose.geometry.rigid import rigid_fit
 from pgpose.geometry.so3 import so3_exp
 
 
@@ -58,12 +59,8 @@ def _icp(tree, Q: np.ndarray, R: np.ndarray, iterations: int) -> tuple[np.ndarra
     t = np.zeros(3)
     for _ in range(iterations):
         X = Q @ R.T + t
-        Y = Q[tree.query(X)[1]]
-        mx, my = X.mean(0), Y.mean(0)
-        U, _, Vt = np.linalg.svd((X - mx).T @ (Y - my))
-        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-        dR = Vt.T @ D @ U.T
-        R, t = dR @ R, dR @ (t - mx) + my
+        dR, dt = rigid_fit(X, Q[tree.query(X)[1]])
+        R, t = dR @ R, dR @ t + dt
     return R, t
 
 

@@ -43,6 +43,14 @@ def test_summary_rates_mean_and_std_over_seeds() -> None:
     assert s["objects"]["box"]["median_s/refine"] == pytest.approx(1.0)
     md = table1_markdown(s, "full", 2)
     assert "| full init |" in md and "75.0 ± 25.0" in md
+    assert "symmetric" not in md and not s["objects"]["box"]["symmetric"]
+
+
+def test_table_says_how_a_symmetric_object_is_scored() -> None:
+    rows = [{**r, "symmetric": r["object"] == "mug"} for r in ROWS]
+    s = summarize(rows)
+    assert s["objects"]["mug"]["symmetric"] and not s["objects"]["box"]["symmetric"]
+    assert "mug: symmetric" in table1_markdown(s, "full", 2)
 
 
 def test_bop_csv_format() -> None:

@@ -72,3 +72,64 @@ def test_shapes_checked() -> None:
 def test_registered() -> None:
     assert {"add", "adi", "proj", "re", "te"} <= set(registry.list("metric"))
     assert registry.get("metric", "adi").obj is metrics.adi
+
+
+def rot_x(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[1.0, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+
+def _cylinder(n_ang: int = 90) -> np.ndarray:
+    ang = np.linspace(0, 2 * np.pi, n_ang, endpoint=False)
+    z = np.linspace(-0.08, 0.08, 9)
+    side = [[0.03 * np.cos(a), 0.03 * np.sin(a), h] for a in ang for h in z]
+    caps = [[r * np.cos(a), r * np.sin(a), h] for a in ang for r in (0.01, 0.02) for h in (-0.08, 0.08)]
+    return np.array(side + caps)
+
+
+def test_symmetric_equivalent_turns_the_truth_about_the_axis() -> None:
+    pts = _cylinder()
+    R_gt, t_gt = rot_x(30), np.array([0.0, 0.0, 0.6])
+    R_est = R_gt @ rot_z(100)  # the same cylinder, turned about its own axis
+    R, t, found = metrics.symmetric_equivalent(R_est, t_gt, R_gt, t_gt, pts)
+    assert found and metrics.re(R_est, R) < 1.0 and metrics.te(t, t_gt) < 1e-3
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    T_est, T_gt = np.eye(4), np.eye(4)
+    T_est[:3, :3], T_est[:3, 3], T_gt[:3, :3], T_gt[:3, 3] = R_est, t_gt + [0.005, 0, 0], R_gt, t_gt
+    sym = metrics.pose_errors(T_est, T_gt, pts, K, diameter=0.17, symmetric=True)
+    plain = metrics.pose_errors(T_est, T_gt, pts, K, diameter=0.17, symmetric=False)
+    assert sym["re_deg"] < 1.0 and sym["1cm1deg"] and sym["proj2d_px"] < 5.0  # 5 mm at 0.6 m: ~4 px
+    assert plain["re_deg"] == pytest.approx(100.0, abs=1e-6) and not plain["1cm1deg"]
+
+
+def test_symmetric_equivalent_keeps_a_tilt_of_the_axis() -> None:
+    pts = _cylinder()
+    R_gt, t = np.eye(3), np.array([0.0, 0.0, 0.6])
+    R_est = rot_x(10) @ rot_z(60)  # turned about the axis (free) and the axis tilted by 10 degrees (an error)
+    R, _, found = metrics.symmetric_equivalent(R_est, t, R_gt, t, pts)
+    assert found and metrics.re(R_est, R) == pytest.approx(10.0, abs=1.0)
+
+
+def test_symmetric_equivalent_of_a_shape_without_symmetry_is_the_truth() -> None:
+    pts = np.random.default_rng(0).normal(size=(400, 3)) * [0.05, 0.03, 0.02]
+    R_gt, t = rot_x(20), np.array([0.0, 0.0, 0.5])
+    R, t_eq, _ = metrics.symmetric_equivalent(R_gt @ rot_z(90), t, R_gt, t, pts)
+    assert metrics.re(R, R_gt) < 1e-3 and metrics.te(t_eq, t) < 1e-6
+
+
+def test_score_row_scores_a_journal_row_again() -> None:
+    from pgpose.eval.runner import score_row
+
+    pts = _cylinder()
+    T_gt, T_est = np.eye(4), np.eye(4)
+    T_gt[:3, 3] = T_est[:3, 3] = [0.0, 0.0, 0.6]
+    T_est[:3, :3] = rot_z(45)
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    row = {"T_gt": T_gt.tolist(), "K": K.tolist(), "diameter": 0.17, "symmetric": True, "T_init": None,
+           "T_est": T_est.tolist(), "refined": {"re_deg": 45.0, "5cm5deg": False},  # as an older metric scored it
+           "refiner": {"hypotheses": [{"T_cam_obj": T_gt.tolist()}]}}
+    out = score_row(row, pts)
+    assert out is row and row["init"] is None and row["init_best"] is None
+    assert row["refined"]["re_deg"] < 1.0 and row["refined"]["5cm5deg"] and row["refined"]["adds_0.1d"]
+    assert row["refined_best"]["adds"] == 0.0 and row["refined_best"]["hypothesis"] == 1
+    assert score_row({"T_est": None}, pts) == {"T_est": None}  # a row older than the fields is left as it was
