@@ -151,10 +151,8 @@ def symmetric_equivalent(R_est: np.ndarray, t_est: np.ndarray, R_gt: np.ndarray,
         if done:
             break
     # the fitted pose lies on the ground truth's points both ways (ADD-S), not only where it was put
-    d_fwd, _ = tree.query(transform_pts(pts, R, t), k=1)
-    d_back, _ = cKDTree(transform_pts(pts, R, t)).query(target, k=1)
     size = float(np.ptp(pts, axis=0).max())
-    if max(d_fwd.mean(), d_back.mean()) > tolerance * size:
+    if max(adi(R, t, R_gt, t_gt, pts), adi(R_gt, t_gt, R, t, pts)) > tolerance * size:
         return R_gt, t_gt, False
     return R, t, True
 
