@@ -16,7 +16,11 @@ Steps of :meth:`PosePipeline.estimate`:
    (``spin_step_deg``, :mod:`pgpose.initializers.spin`); where the pipeline segmented the query
    itself, the mask rounds (re-segment with the refined silhouette, refine again);
 5. *flip check* (off by default): a refined pose whose render cannot explain the crop under
-   any directional light is compared with its near-symmetric turns (``flip_check``).
+   any directional light is compared with its near-symmetric turns (``flip_check``);
+6. *wide search*: where the refined pose fits the crop poorly (its relit score or silhouette
+   IoU, ``wide_relit`` / ``wide_iou``), retrieval matches in other basins are refined and
+   ranked as the hypotheses were, and the winner replaces the pose where its loss is lower and
+   the crop's shading agrees with it clearly better (``wide_search``, :mod:`pgpose.pose.wide`).
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import numpy as np
 from pgpose.errors import ShapeError
 from pgpose.features.base import check_image
 from pgpose.initializers.agreement import correspondence_agreement
+from pgpose.initializers.retrieval import RetrievalInitializer
 from pgpose.initializers.spin import SpinAxis, aligned_iou, far_maxima, score_turns, spin_axis, turn_spread
 from pgpose.initializers.symmetry import shape_points
 from pgpose.initializers.verify import SilhouetteScorer
@@ -38,6 +43,7 @@ from pgpose.pose.crop import Crop, cut, make_crop, mask_bbox, square_window
 from pgpose.pose.query import Localisation, QueryLocator
 from pgpose.pose.result import PoseResult
 from pgpose.pose.settings import PipelineConfig
+from pgpose.pose.wide import WideCandidates
 from pgpose.refiners.base import accepts_keyword, accepts_matches
 from pgpose.segmenters.grabcut import grabcut_with_silhouette, mask_iou, silhouette_band
 from pgpose.types import check_K
@@ -86,6 +92,7 @@ class PosePipeline:
         self.flip_margin = float(cfg.flip_margin)
         self.flip_tolerance = float(cfg.flip_tolerance)
         self._scorer: SilhouetteScorer | None = None
+        self._wide: WideCandidates | None = None
         self.spin = self._find_spin_axis(record) if cfg.spin_step_deg > 0 else None
         self.locator = QueryLocator(record, query_segmenter, cfg.query)
         self.initializer = self.variant.build("initializer")
@@ -179,6 +186,7 @@ class PosePipeline:
         relit = None
         if crop_mask is not None and ref.name != "none":
             ref, relit = self._check_flips(crop_img, crop.K, crop_mask, ref)
+            ref, relit = self._wide_search(crop_img, crop.K, crop_mask, init, ref, relit)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
@@ -243,6 +251,64 @@ class PosePipeline:
                 best, best_score = r, s
         best.info = {**best.info, "flip_check": info}
         return best, best_score
+
+    def _wide_candidates(self) -> WideCandidates | None:
+        """The wide search's candidate source (built on first use from the initialiser's
+        retrieval templates), None where it is off or the initialiser has no retrieval."""
+        if self.settings.wide_search <= 0:
+            return None
+        if self._wide is None:
+            ret = self.initializer if isinstance(self.initializer, RetrievalInitializer) else \
+                getattr(self.initializer, "retrieval", None)
+            if not isinstance(ret, RetrievalInitializer) or ret.templates is None:
+                return None
+            s = self.settings
+            self._wide = WideCandidates(ret.templates, s.wide_pool, s.wide_search, s.wide_min_turn_deg, ret.cfg)
+        return self._wide
+
+    def _wide_search(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any, ref: Any,
+                     relit: float | None) -> tuple[Any, float | None]:
+        """Where the refined pose ``ref`` fits the crop poorly (``wide_relit``, ``wide_iou``), the
+        best of ``wide_search`` retrieval matches in other basins, refined and ranked as the
+        hypotheses are, where its loss is lower and its relit score lower by
+        ``wide_relit_margin``; else ``ref``. ``info["wide_search"]`` says what was scored and
+        tried (absent where the pose fitted well enough). Returns the pose kept and its relit
+        score (``relit``: ``ref``'s where already computed)."""
+        source = self._wide_candidates()
+        if source is None or not np.isfinite(ref.loss):
+            return ref, relit
+        s = self.settings
+        scorer = self._silhouette_scorer()
+        if relit is None:
+            relit = scorer.relit(ref.T_cam_obj, K, image, mask)
+        sil = scorer.silhouette(ref.T_cam_obj, K, mask.shape)
+        iou = mask_iou(sil, mask) if sil is not None else 0.0
+        if relit <= s.wide_relit and iou >= s.wide_iou:
+            return ref, relit
+        info: dict[str, Any] = {"relit": round(float(relit), 4), "iou": round(float(iou), 4)}
+        tried = [ref.T_cam_obj, *(c.T_cam_obj for c in [init, *init.alternatives] if c.T_cam_obj is not None)]
+        cands = source(image, K, mask, tried)
+        info["candidates"] = len(cands)
+        best, best_relit = ref, relit
+        if cands:
+            for i, c in enumerate(cands):
+                c.name = f"wide{i}"
+            lead = cands[0]
+            lead.alternatives, lead.correspondences = cands[1:], init.correspondences
+            r = self._refine_best(image, K, mask, lead, relit_weight=s.wide_relit_weight)
+            r_relit = scorer.relit(r.T_cam_obj, K, image, mask)
+            ok = bool(np.isfinite(r.loss) and r.loss < ref.loss and r_relit <= relit - s.wide_relit_margin)
+            info["tried"] = {"from": r.info.get("from"), "loss": round(float(r.loss), 6),
+                             "relit": round(float(r_relit), 4), "kept": ok}
+            hyps = r.info.pop("hypotheses", None)
+            if hyps is not None:
+                info["hypotheses"] = hyps
+            if ok:
+                r.info = {**ref.info, **r.info}
+                _continues(r, ref)
+                best, best_relit = r, r_relit
+        best.info = {**best.info, "wide_search": info}
+        return best, best_relit
 
     def _find_spin_axis(self, record: Any) -> SpinAxis | None:
         """The record's spin axis (:func:`~pgpose.initializers.spin.spin_axis`), None without one
@@ -352,7 +418,8 @@ class PosePipeline:
             return {"matches": hypothesis.matches}
         return {}
 
-    def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any) -> Any:
+    def _refine_best(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, init: Any,
+                     relit_weight: float | None = None) -> Any:
         """Refine the initial pose and its alternatives (``init.alternatives``); keep the best.
 
         Each loss is first weighed by ``1 + hypothesis_relit_weight * relit`` (the share of the
@@ -370,7 +437,8 @@ class PosePipeline:
         ``part``) the candidates are refined and ranked at the coarse stages only (the losses
         and poses in ``info["hypotheses"]`` are those of the coarse stages), and the winner
         alone goes on through the fine stage; its iterations and seconds count both, its
-        ``initial_loss`` is that of the coarse stages.
+        ``initial_loss`` is that of the coarse stages. ``relit_weight`` replaces
+        ``hypothesis_relit_weight`` where given.
         """
         cands = [init] + [a for a in init.alternatives if a.T_cam_obj is not None]
         coarse = len(cands) > 1 and self.settings.hypothesis_stage == "coarse" and accepts_keyword(self.refiner, "part")
@@ -389,7 +457,7 @@ class PosePipeline:
                 score["T_cam_obj"] = np.round(r.T_cam_obj, 6).tolist()
             scores.append(score)
         losses = np.array([r.loss if np.isfinite(r.loss) else np.inf for r in results])
-        w_relit = float(self.settings.hypothesis_relit_weight)
+        w_relit = float(self.settings.hypothesis_relit_weight if relit_weight is None else relit_weight)
         if len(cands) > 1 and mask is not None and w_relit > 0:
             for i, r in enumerate(results):
                 if np.isfinite(losses[i]):

@@ -101,6 +101,26 @@ class PipelineConfig:
                                               "distance; mugs 0.027-0.029, bottles 0.010, boxes and wedges 0.056+)")
     spin_spread_iou: float = cfg_field(0.005, "quality.spin_spread_deg counts the turns whose shifted silhouette IoU "
                                               "lies within this of the pose's: the outline cannot tell them apart")
+    wide_search: int = cfg_field(4, "where the refined pose fits the crop poorly (relit score above wide_relit or "
+                                    "silhouette IoU below wide_iou), refine this many retrieval matches that lie in "
+                                    "other basins (wide_min_turn_deg apart and from the poses tried), rank them as "
+                                    "the hypotheses, and keep the winner where its refined loss is lower and its relit "
+                                    "score lower by wide_relit_margin (0: off; default-profile EPYC records, refined "
+                                    "ADD(S) ablation / held-out: off 85.8 / 82.5 %, 4 87.5 / 82.5 %, on 17 % and 24 % "
+                                    "of the frames, about 3 s more on those)")
+    wide_pool: int = cfg_field(48, "retrieval matches (template, in-plane angle) the wide search's candidates are "
+                                   "drawn from, best first")
+    wide_min_turn_deg: float = cfg_field(25.0, "least rotation between two wide-search candidates and from the "
+                                               "refined pose and the initial hypotheses")
+    wide_relit: float = cfg_field(0.4, "the wide search runs where the refined pose's relit score is above this ... "
+                                       "(0.3 with wide_iou 0.9, 8 candidates, wide_relit_weight 1: on 27 % and 42 % of "
+                                       "the frames, 86.7 / 82.5 %, held-out init + refine 3.49 s median)")
+    wide_iou: float = cfg_field(0.85, "... or its silhouette IoU with the query mask below this")
+    wide_relit_weight: float = cfg_field(2.0, "the wide search's candidates are ranked as the hypotheses are, with this "
+                                              "in place of hypothesis_relit_weight: the search runs where the shading "
+                                              "disagrees (ablation objects: 1: 86.7 %, 2: 87.5 %; held-out 82.5 % both)")
+    wide_relit_margin: float = cfg_field(0.1, "a wide-search pose is kept only where its relit score is lower than the "
+                                              "refined pose's by at least this (and its refined loss lower)")
     query: LearnedSegmenterConfig = cfg_field(LearnedSegmenterConfig(), "the learned query segmenter: thresholds, "
                                               "localisation scales, GrabCut, prior_weight (query_segmenter learned)")
 
@@ -133,12 +153,17 @@ class PipelineConfig:
             raise ConfigError(f"pipeline: flip_check, flip_margin, flip_tolerance and hypothesis_tolerance must be "
                               f">= 0, got {self.flip_check}, {self.flip_margin}, {self.flip_tolerance} and "
                               f"{self.hypothesis_tolerance}")
+        if min(self.wide_search, self.wide_pool, self.wide_min_turn_deg, self.wide_relit_margin, self.wide_relit_weight) < 0:
+            raise ConfigError(f"pipeline: wide_search, wide_pool, wide_min_turn_deg, wide_relit_margin and "
+                              f"wide_relit_weight must be >= 0, got {self.wide_search}, {self.wide_pool}, "
+                              f"{self.wide_min_turn_deg}, {self.wide_relit_margin} and {self.wide_relit_weight}")
         self.query.check()
 
 
 @register("pipeline", "default", config=PipelineConfig)
 class PipelineSettings:
-    """The pose pipeline's own settings (working crop, query masks, hypothesis choice, mask rounds, flip check)."""
+    """The pose pipeline's own settings (working crop, query masks, hypothesis choice, mask rounds, flip check,
+    spin and wide search)."""
 
     def __init__(self, cfg: PipelineConfig | None = None) -> None:
         self.cfg = cfg or PipelineConfig()

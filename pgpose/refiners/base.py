@@ -50,7 +50,7 @@ class RefineResult:
 
         out = {"name": self.name, "final_loss": num(self.loss), "initial_loss": num(self.initial_loss),
                "iterations": int(self.iterations), "seconds": round(float(self.seconds), 4), "status": self.status}
-        for key in ("from", "hypotheses", "mask_rounds", "spin", "flip_check"):  # set by PosePipeline
+        for key in ("from", "hypotheses", "mask_rounds", "spin", "flip_check", "wide_search"):  # set by PosePipeline
             if key in self.info:
                 out[key] = self.info[key]
         return out
