@@ -103,7 +103,7 @@ class PipelineConfig:
                                               "lies within this of the pose's: the outline cannot tell them apart")
     wide_search: int = cfg_field(4, "where the refined pose fits the crop poorly (relit score above wide_relit or "
                                     "silhouette IoU below wide_iou), refine this many retrieval matches that lie in "
-                                    "other basins (wide_min_turn_deg apart and from the poses tried), rank them as "
+                                    "other basins (wide_min_turn_deg apart and from the hypotheses), rank them as "
                                     "the hypotheses, and keep the winner where its refined loss is lower and its relit "
                                     "score lower by wide_relit_margin (0: off; default-profile EPYC records, refined "
                                     "ADD(S) ablation / held-out: off 85.8 / 82.5 %, 4 87.5 / 82.5 %, on 17 % and 24 % "
