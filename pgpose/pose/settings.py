@@ -118,7 +118,8 @@ class PipelineConfig:
     wide_iou: float = cfg_field(0.85, "... or its silhouette IoU with the query mask below this")
     wide_relit_weight: float = cfg_field(2.0, "the wide search's candidates are ranked as the hypotheses are, with this "
                                               "in place of hypothesis_relit_weight: the search runs where the shading "
-                                              "disagrees (ablation objects: 1: 86.7 %, 2: 87.5 %; held-out 82.5 % both)")
+                                              "disagrees (ablation objects: 1: 86.7 %, 2: 87.5 %; held-out 82.5 % at 2, as at 1 "
+                                              "with the looser gate)")
     wide_relit_margin: float = cfg_field(0.1, "a wide-search pose is kept only where its relit score is lower than the "
                                               "refined pose's by at least this (and its refined loss lower)")
     query: LearnedSegmenterConfig = cfg_field(LearnedSegmenterConfig(), "the learned query segmenter: thresholds, "
