@@ -186,13 +186,14 @@ class PosePipeline:
         relit = None
         if crop_mask is not None and ref.name != "none":
             ref, relit = self._check_flips(crop_img, crop.K, crop_mask, ref)
-            ref, relit = self._wide_search(crop_img, crop.K, crop_mask, init, ref, relit)
+        quality = self._quality(crop_img, crop.K, crop_mask, ref, relit)
+        if crop_mask is not None and ref.name != "none":
+            ref, quality = self._wide_search(crop_img, crop.K, crop_mask, init, ref, quality)
         timings["refine"] = time.perf_counter() - t
         if ref.status != "ok":
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
-                    refiner=ref.summary(), bbox=crop.bbox,
-                    quality=self._quality(crop_img, crop.K, crop_mask, ref, relit))
+                    refiner=ref.summary(), bbox=crop.bbox, quality=quality)
 
     def _quality(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, ref: Any,
                  relit: float | None = None) -> dict[str, float]:
@@ -267,36 +268,32 @@ class PosePipeline:
         return self._wide
 
     def _wide_search(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray, init: Any, ref: Any,
-                     relit: float | None) -> tuple[Any, float | None]:
-        """Where the refined pose ``ref`` fits the crop poorly (``wide_relit``, ``wide_iou``), the
-        best of ``wide_search`` retrieval matches in other basins, refined and ranked as the
-        hypotheses are, where its loss is lower and its relit score lower by
-        ``wide_relit_margin``; else ``ref``. ``info["wide_search"]`` says what was scored and
-        tried (absent where the pose fitted well enough). Returns the pose kept and its relit
-        score (``relit``: ``ref``'s where already computed)."""
+                     quality: dict[str, float]) -> tuple[Any, dict[str, float]]:
+        """Where the refined pose ``ref`` fits the crop poorly (its ``quality``, see
+        :meth:`_quality`, against ``wide_relit`` and ``wide_iou``), the best of ``wide_search``
+        retrieval matches in other basins, refined and ranked as the hypotheses are, where its
+        loss is lower and its relit score lower by ``wide_relit_margin``; else ``ref``.
+        ``info["wide_search"]`` says what was scored and tried (absent where the pose fitted
+        well enough). Returns the pose kept and its quality."""
         source = self._wide_candidates()
-        if source is None or not np.isfinite(ref.loss):
-            return ref, relit
+        if source is None or not np.isfinite(ref.loss) or "relit" not in quality:
+            return ref, quality
         s = self.settings
-        scorer = self._silhouette_scorer()
-        if relit is None:
-            relit = scorer.relit(ref.T_cam_obj, K, image, mask)
-        sil = scorer.silhouette(ref.T_cam_obj, K, mask.shape)
-        iou = mask_iou(sil, mask) if sil is not None else 0.0
+        relit, iou = quality["relit"], quality["silhouette_iou"]
         if relit <= s.wide_relit and iou >= s.wide_iou:
-            return ref, relit
+            return ref, quality
         info: dict[str, Any] = {"relit": round(float(relit), 4), "iou": round(float(iou), 4)}
         tried = [ref.T_cam_obj, *(c.T_cam_obj for c in [init, *init.alternatives] if c.T_cam_obj is not None)]
         cands = source(image, K, mask, tried)
         info["candidates"] = len(cands)
-        best, best_relit = ref, relit
+        best = ref
         if cands:
             for i, c in enumerate(cands):
                 c.name = f"wide{i}"
             lead = cands[0]
             lead.alternatives, lead.correspondences = cands[1:], init.correspondences
             r = self._refine_best(image, K, mask, lead, relit_weight=s.wide_relit_weight)
-            r_relit = scorer.relit(r.T_cam_obj, K, image, mask)
+            r_relit = self._silhouette_scorer().relit(r.T_cam_obj, K, image, mask)
             ok = bool(np.isfinite(r.loss) and r.loss < ref.loss and r_relit <= relit - s.wide_relit_margin)
             info["tried"] = {"from": r.info.get("from"), "loss": round(float(r.loss), 6),
                              "relit": round(float(r_relit), 4), "kept": ok}
@@ -305,10 +302,10 @@ class PosePipeline:
                 info["hypotheses"] = hyps
             if ok:
                 r.info = {**ref.info, **r.info}
-                _continues(r, ref)
-                best, best_relit = r, r_relit
+                best = _continues(r, ref)
+                quality = self._quality(image, K, mask, best, r_relit)
         best.info = {**best.info, "wide_search": info}
-        return best, best_relit
+        return best, quality
 
     def _find_spin_axis(self, record: Any) -> SpinAxis | None:
         """The record's spin axis (:func:`~pgpose.initializers.spin.spin_axis`), None without one

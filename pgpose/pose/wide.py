@@ -15,18 +15,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pgpose.eval.metrics import re
 from pgpose.initializers.base import InitResult
 from pgpose.initializers.retrieval import RetrievalConfig, RetrievalInitializer
-
-
-def rotation_distance_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """Angle of the rotation between ``Ra`` and ``Rb`` in degrees.
-
-    Shape:
-        Ra (3, 3), Rb (3, 3) -> float
-    """
-    c = (float(np.trace(np.asarray(Ra).T @ np.asarray(Rb))) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
 def distinct_poses(poses: Sequence[np.ndarray], avoid: Sequence[np.ndarray], min_deg: float, k: int) -> list[int]:
@@ -41,7 +32,7 @@ def distinct_poses(poses: Sequence[np.ndarray], avoid: Sequence[np.ndarray], min
         if len(picked) >= k:
             break
         others = [*avoid, *(poses[j] for j in picked)]
-        if all(rotation_distance_deg(T[:3, :3], A[:3, :3]) >= min_deg for A in others):
+        if all(re(T[:3, :3], A[:3, :3]) >= min_deg for A in others):
             picked.append(i)
     return picked
 
