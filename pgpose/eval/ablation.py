@@ -8,7 +8,9 @@ import io
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from rich.table import Table
 
 from pgpose.eval.runner import EvalSettings
@@ -41,7 +43,9 @@ def run_ablation(
             must exist in every row's components).
 
     Returns:
-        A rich table of ADD(S)@0.1d (refined; the ``init`` column is the initial pose).
+        A rich table of ADD(S)@0.1d (refined; the ``init`` column is the initial pose, ``best
+        refined`` the refined hypothesis closest to the truth where the journal has them) and
+        the median seconds per frame of the initialiser and the refiner together.
     """
     results = {}
     n = resolve_workers(workers)
@@ -50,28 +54,46 @@ def run_ablation(
         for v in variants:
             settings = EvalSettings(variant=v, overrides=list(overrides), seeds=list(range(seeds)), profile=profile,
                                     query_masks=query_masks, max_frames=max_frames, workers=n)
-            results[v] = run_eval(root, settings, store, out / v, objects, progress, pool)["summary"]
+            run = run_eval(root, settings, store, out / v, objects, progress, pool)
+            results[v] = {**run["summary"], "median_s/init+refine": pose_seconds(run["rows"])}
     objs = list(next(iter(results.values()))["objects"])
     fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if seeds > 1 else (lambda d: f"{d['mean']:.1f}")
-    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s))")
-    table.add_column("variant")
+    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s))",
+                  caption="init: the initial poses' Avg.; best: the refined hypothesis closest to the truth, Avg.; "
+                          "s: median seconds per frame, initialiser + refiner")
+    table.add_column("variant", no_wrap=True)
     for o in objs:
         table.add_column(o, justify="right")
     table.add_column("Avg.", justify="right", style="bold")
-    table.add_column("init Avg.", justify="right")
-    md = ["| variant | " + " | ".join(objs) + " | Avg. | init Avg. |", "|" + "---|" * (len(objs) + 3)]
+    table.add_column("init", justify="right")
+    table.add_column("best", justify="right")
+    table.add_column("s", justify="right")
+    md = ["| variant | " + " | ".join(objs) + " | Avg. | init Avg. | best refined | s / frame |",
+          "|" + "---|" * (len(objs) + 5)]
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["variant", "description", *objs, "avg", "init_avg"])
+    w.writerow(["variant", "description", *objs, "avg", "init_avg", "refined_best_avg", "median_s_init_refine"])
     for v, s in results.items():
         cells = [fmt(s["objects"][o]["refined/adds_0.1d"]) for o in objs]
         avg, init = fmt(s["average"]["refined/adds_0.1d"]), fmt(s["average"]["init/adds_0.1d"])
-        table.add_row(v, *cells, avg, init)
-        md.append(f"| {v} | " + " | ".join(cells) + f" | {avg} | {init} |")
+        best_d = s["average"].get("refined_best/adds_0.1d")
+        best = fmt(best_d) if best_d else "-"
+        secs = s["median_s/init+refine"]
+        sec = f"{secs:.2f}" if secs is not None else "-"
+        table.add_row(v, *cells, avg, init, best, sec)
+        md.append(f"| {v} | " + " | ".join(cells) + f" | {avg} | {init} | {best} | {sec} |")
         w.writerow([v, NAMED[v].description if v in NAMED else "", *(s["objects"][o]["refined/adds_0.1d"]["mean"] for o in objs),
-                    s["average"]["refined/adds_0.1d"]["mean"], s["average"]["init/adds_0.1d"]["mean"]])
+                    s["average"]["refined/adds_0.1d"]["mean"], s["average"]["init/adds_0.1d"]["mean"],
+                    "" if best_d is None else best_d["mean"], "" if secs is None else round(secs, 4)])
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "ablation.md", "# Ablation (ADD(S)@0.1d %)\n\n" + "\n".join(md) + "\n")
     atomic_write_text(out / "ablation.csv", buf.getvalue())
     atomic_write_text(out / "ablation.json", json.dumps(results, indent=1))
     return table
+
+
+def pose_seconds(rows: Sequence[dict[str, Any]]) -> float | None:
+    """Median seconds per frame of the initialiser and the refiner together (the pose targets'
+    time), over the rows whose initialiser ran; None where none did."""
+    secs = [t["init"] + t.get("refine", 0.0) for t in (r.get("timings") or {} for r in rows) if "init" in t]
+    return float(np.median(secs)) if secs else None

@@ -52,9 +52,26 @@ def test_ablate_rows_share_the_record(tiny_object, tiny_overrides, tmp_path, cap
     assert "Traceback" not in capsys.readouterr().err
     table = json.loads((out / "ablation.json").read_text())
     assert list(table) == ["full", "no-refiner"]
-    assert (out / "ablation.md").read_text().count("\n| ") == 3  # header + two rows
+    md = (out / "ablation.md").read_text()
+    assert md.count("\n| ") == 3  # header + two rows
+    assert "| best refined | s / frame |" in md
+    with open(out / "ablation.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["variant"] for r in rows] == ["full", "no-refiner"]
+    # the tiny object's frames may all be "object not found": no time then, and the cell says so
+    assert all(r["median_s_init_refine"] == "" or float(r["median_s_init_refine"]) > 0 for r in rows)
+    assert all(0 <= float(r["refined_best_avg"]) <= 100 for r in rows)
     # no-refiner answers with the initial pose, which is the full row's initial pose
     nr, full = table["no-refiner"]["average"], table["full"]["average"]
     assert nr["refined/adds_0.1d"] == nr["init/adds_0.1d"] == full["init/adds_0.1d"]
     records = [p for p in (store / "box").iterdir() if not p.name.startswith(".")]
     assert len(records) == 1, records
+
+
+def test_ablation_pose_seconds_is_init_plus_refine():
+    from pgpose.eval.ablation import pose_seconds
+
+    rows = [{"timings": {"init": 0.5, "refine": 2.0}}, {"timings": {"init": 0.3}},
+            {"timings": {"init": 0.4, "refine": 1.0}}, {"timings": {"segmentation": 0.1}}]
+    assert pose_seconds(rows) == 1.4  # median of 2.5, 0.3, 1.4; the frame without an initialiser left out
+    assert pose_seconds([{"timings": {"segmentation": 0.1}}, {}]) is None
