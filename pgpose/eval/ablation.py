@@ -77,7 +77,7 @@ def run_ablation(
         cells = [fmt(s["objects"][o]["refined/adds_0.1d"]) for o in objs]
         avg, init = fmt(s["average"]["refined/adds_0.1d"]), fmt(s["average"]["init/adds_0.1d"])
         best_d = s["average"].get("refined_best/adds_0.1d")
-        best = fmt(best_d) if best_d else "-"
+        best = fmt(best_d) if best_d is not None else "-"
         secs = s["median_s/init+refine"]
         sec = f"{secs:.2f}" if secs is not None else "-"
         table.add_row(v, *cells, avg, init, best, sec)
