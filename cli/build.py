@@ -47,7 +47,8 @@ def build(
     err_console.print(f"building [bold]{obj.name}[/] ({len(obj.reference.frames)} reference frames) variant={variant} profile={profile} seed={seed}")
     with stage_progress() as cb:
         rec = build_object(obj, variant, store=st, seed=seed, profile=profile, overrides=set_, progress=cb, force=force)
-    t = Table(title=f"record {rec.path}")
+    err_console.print(f"record {rec.path}", markup=False, highlight=False, soft_wrap=True)
+    t = Table(title="build stages")
     t.add_column("stage")
     t.add_column("seconds", justify="right")
     for k, v in rec.meta.timings.items():

@@ -12,7 +12,8 @@ def register(app: typer.Typer) -> None:
 
     @app.command("check")
     def check(
-        data: Path = typer.Argument(..., help="dataset root or one object folder"),
+        data: Path = typer.Argument(None, help="dataset root or one object folder", show_default=False),
+        data_option: Path = typer.Option(None, "--data", help="the same folder as an option, as other commands take it"),
         full_decode: bool = typer.Option(False, "--full-decode", help="decode every image (slower than header checks)"),
     ) -> None:
         """Check a OnePose-layout dataset and summarise it.
@@ -26,6 +27,11 @@ def register(app: typer.Typer) -> None:
 
         from pgpose.data.validate import check_dataset
 
+        if data is not None and data_option is not None and data != data_option:
+            raise typer.BadParameter(f"two folders given: {data} and --data {data_option}; give one", param_hint="DATA")
+        data = data if data is not None else data_option
+        if data is None:
+            raise typer.BadParameter("give the dataset folder, as DATA or --data", param_hint="DATA")
         report = check_dataset(data, full_decode=full_decode)
         if report.objects:
             table = Table(title=str(data))

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 import typer
-from pgpose.cli._common import err_console, stage_progress
+from pgpose.cli._common import err_console, output_folder, stage_progress
 from rich.console import Console
 
 #: The built-in demo: two low-texture objects, one planar and asymmetric, one symmetric.
@@ -16,7 +16,7 @@ DEMO_SHAPES = ["box", "bottle"]
 def demo(
     out: Path = typer.Option(Path("demo-out"), "--out", help="Output folder (data, records, results, pictures)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the data, the builds and the estimation."),
-    profile: str = typer.Option("quick", "--profile", help="Build profile: quick (about 2 minutes per object) or default (about 3)."),
+    profile: str = typer.Option("quick", "--profile", help="Build profile: quick (3-4 minutes per object on 2 cores) or default (5-7)."),
     frames_ref: int = typer.Option(60, "--frames-ref", help="Reference frames per demo object."),
     frames_test: int = typer.Option(16, "--frames-test", help="Test frames per demo object."),
     workers: int = typer.Option(0, "--workers", min=0, help="Processes estimating frames in parallel (0: one per CPU core)."),
@@ -39,7 +39,7 @@ def demo(
 
     console = Console()
     t0 = time.perf_counter()
-    data = out / "data"
+    data = output_folder(out) / "data"
     store = RecordStore(out / "records")
     err_console.rule("1/3 synthesise the demo objects")
     dirs = generate(data, len(DEMO_SHAPES), seed, frames_ref, frames_test, size, shapes=DEMO_SHAPES, progress=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from pgpose.cli._common import err_console, open_store, stage_progress
+from pgpose.cli._common import err_console, open_store, output_folder, stage_progress
 from rich.console import Console
 from rich.table import Table
 
@@ -62,6 +62,7 @@ def eval_cmd(
     from pgpose.eval.session import run_eval
 
     settings = _settings(variant, set_, seeds, profile, query_masks, max_frames, workers)
+    output_folder(out)
     with stage_progress() as cb:
         res = run_eval(data, settings, open_store(store), out, objects.split(",") if objects else None, cb)
     print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s))", seeds)
@@ -89,6 +90,7 @@ def ablate_cmd(
     rows = ABLATION_ROWS if all_ else variant
     if not rows:
         raise typer.BadParameter("give --variant NAME (repeatable) or --all")
+    output_folder(out)
     with stage_progress() as cb:
         table = run_ablation(data, rows, seeds, profile, open_store(store), out, objects.split(",") if objects else None,
                              query_masks, max_frames, cb, workers, set_)

@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 import typer
-from pgpose.cli._common import err_console, open_store
+from pgpose.cli._common import err_console, open_store, output_folder
+from rich.markup import escape
 
 from pgpose.errors import DataError, PgposeError, RecordError
 
@@ -26,7 +27,13 @@ def expand_images(items: list[str]) -> list[Path]:
     for item in items:
         p = Path(item)
         if p.is_dir():
-            out += sorted((f for f in p.iterdir() if f.suffix.lower() in _SUFFIXES), key=_natural)
+            found = sorted((f for f in p.iterdir() if f.suffix.lower() in _SUFFIXES), key=_natural)
+            if not found:
+                hint = [d for d in ("color", "color_full") if (p / d).is_dir()]
+                raise DataError(p, "no .png / .jpg images in this folder" + (
+                    f"; it looks like a OnePose sequence, whose images are in {' and '.join(d + '/' for d in hint)}: "
+                    f"pass {p / hint[0]}" if hint else ""))
+            out += found
         elif p.exists():
             out.append(p)
         elif any(ch in item for ch in "*?["):
@@ -58,20 +65,50 @@ def read_K(path: Path) -> np.ndarray:
     text = path.read_text(errors="replace")
     K = parse_intrinsics(path) if ":" in text else load_matrix(path, (3, 3))
     try:
-        return check_K(K, str(path))
+        return check_K(K, "K")
     except ShapeError as e:
-        raise DataError(path, f"not a valid intrinsic matrix: {e}") from None
+        raise DataError(path, f"not a valid intrinsic matrix ({e})") from None
+
+
+def onepose_K_file(image: Path) -> Path | None:
+    """The intrinsics a OnePose sequence keeps for ``image``, when it is one of its frames:
+    ``intrin_ba/{stem}.txt`` for a crop in ``color/`` (each crop has its own K), the sequence's
+    ``intrinsics.txt`` for a full frame in ``color_full/``; None otherwise."""
+    seq = image.parent.parent
+    if image.parent.name == "color":
+        f = seq / "intrin_ba" / f"{image.stem}.txt"
+    elif image.parent.name == "color_full":
+        f = seq / "intrinsics.txt"
+    else:
+        return None
+    return f if f.is_file() else None
+
+
+def principal_point_note(K: np.ndarray, width: int, height: int) -> str | None:
+    """A warning when ``K``'s principal point lies outside the image (None when inside).
+
+    A crop near the edge of its frame can have its principal point outside it, so this is a
+    warning, not an error; more often it is the K of another image size (a full frame's K
+    given for a crop), and then the pose's translation is wrong while its fit looks good.
+    """
+    cx, cy = float(K[0, 2]), float(K[1, 2])
+    if 0.0 <= cx <= width and 0.0 <= cy <= height:
+        return None
+    return (f"K's principal point ({cx:.1f}, {cy:.1f}) lies outside the {width}x{height} image: is it the K of "
+            "another image size (a full frame's K for a crop)? The translation is only as right as K")
 
 
 def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]:
     """The record of ``name`` for ``variant`` and a sentence saying which one was used.
 
     Without a variant the newest record. With one, the record built for that variant with the
-    ``default`` or ``quick`` profile, else the newest with the same representation, else the
-    newest.
+    ``default`` or ``quick`` profile, else the newest with the same representation (its other
+    components are the variant's; a record holds the representation and what the build trained
+    for it).
 
     Raises:
-        RecordError: the object has no record (the known objects are listed).
+        RecordError: the object has no record (the known objects are listed), or none with the
+            variant's representation (a ``no-planar`` pose needs vanilla Gaussians).
     """
     from pgpose.build import apply_profile, record_key
     from pgpose.record.record import read_meta
@@ -99,13 +136,14 @@ def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]
         except RecordError:
             continue
     same = [k for k, m in metas.items() if m.variant.get("components", {}).get("representation") == rep]
-    pool = same or list(metas)
-    if not pool:
-        return store.load(name), ""
-    key = max(pool, key=lambda k: (metas[k].created, k))
+    if not same:
+        built = ", ".join(sorted({repr(m.variant.get("components", {}).get("representation")) for m in metas.values()}))
+        raise RecordError(store.root / name, f"variant {variant!r} needs a record with representation {rep!r}, and "
+                                             f"{name!r} has records of {built or 'none readable'} only; build one "
+                                             f"with: pgpose build --data OBJ_DIR --object {name} --variant {variant}")
+    key = max(same, key=lambda k: (metas[k].created, k))
     rec = store.load(name, key)
-    how = f"the newest {rep!r} record" if same else f"the newest record (none uses representation {rep!r})"
-    return rec, f"no record built for variant {variant!r}; using {how}: {rec.path}"
+    return rec, f"no record built for variant {variant!r}; using the newest {rep!r} record: {rec.path}"
 
 
 def pose(
@@ -138,11 +176,20 @@ def pose(
     K_all = None
     ref_size = None
     if intrinsics is None:
-        if record.meta.intrinsics is None:
+        beside = sum(onepose_K_file(p) is not None for p in paths)
+        if record.meta.intrinsics is None and beside < len(paths):
             raise RecordError(record.path, "the record has no reference intrinsics; pass --intrinsics")
-        K_all = np.asarray(record.meta.intrinsics)
+        K_all = None if record.meta.intrinsics is None else np.asarray(record.meta.intrinsics)
         ref_size = record.meta.info.get("image_size")
-        err_console.print("[yellow]no --intrinsics: using the record's reference intrinsics for every image[/]")
+        if beside == len(paths):
+            err_console.print("no --intrinsics: using the OnePose intrinsics beside each image "
+                              "(intrin_ba/{stem}.txt for color/, intrinsics.txt for color_full/)")
+        elif beside:
+            err_console.print(f"[yellow]no --intrinsics: {beside} of {len(paths)} images have OnePose intrinsics beside "
+                              "them (intrin_ba/, intrinsics.txt) and use them; the others use the record's reference "
+                              "intrinsics[/]")
+        else:
+            err_console.print("[yellow]no --intrinsics: using the record's reference intrinsics for every image[/]")
     elif intrinsics.is_file():
         K_all = read_K(intrinsics)
     elif not intrinsics.is_dir():
@@ -155,8 +202,8 @@ def pose(
     pipe = PosePipeline(record, variant or "full", query_segmenter=seg, overrides=set_)
     if pipe.locator.unavailable and mask_dir is None:
         err_console.print(f"[yellow]{pipe.locator.unavailable}[/]")
-    if out is not None and out.exists() and not out.is_dir():
-        raise DataError(out, "--out must be a folder for the overlays, and this is a file")
+    if out is not None:
+        output_folder(out)
     names = overlay_names(paths)
     n_ok = n_input_errors = 0
     with _progress(len(paths)) as advance:
@@ -219,11 +266,20 @@ def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, ref_size: lis
     row: dict[str, Any] = {"image": str(path), "T_cam_obj": None, "status": ""}
     try:
         image = read_image(path)
-        if K_all is not None and ref_size is not None and list(image.shape[1::-1]) != list(ref_size):
-            raise DataError(path, f"the image is {image.shape[1]}x{image.shape[0]} px, the record's reference "
-                                  f"frames {ref_size[0]}x{ref_size[1]}, so their intrinsics do not fit it; "
-                                  "pass --intrinsics")
-        K = K_all if K_all is not None else read_K(intrinsics / f"{path.stem}.txt")
+        if intrinsics is not None:
+            k_file = intrinsics if intrinsics.is_file() else intrinsics / f"{path.stem}.txt"
+            K = K_all if K_all is not None else read_K(k_file)
+            row["intrinsics"] = str(k_file)
+        elif (k_file := onepose_K_file(path)) is not None:
+            K = read_K(k_file)
+            row["intrinsics"] = str(k_file)
+        else:
+            if ref_size is not None and list(image.shape[1::-1]) != list(ref_size):
+                raise DataError(path, f"the image is {image.shape[1]}x{image.shape[0]} px, the record's reference "
+                                      f"frames {ref_size[0]}x{ref_size[1]}, so their intrinsics do not fit it; "
+                                      "pass --intrinsics")
+            K = K_all
+            row["intrinsics"] = "record"
         mask = read_mask(mask_dir / f"{path.stem}.png") if mask_dir is not None else None
     except DataError as e:
         row["status"] = f"error: {e}"
@@ -235,13 +291,18 @@ def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, ref_size: lis
         row["status"] = f"error: {e}"
         return row
     row.update(res.to_dict())
+    note = principal_point_note(K, image.shape[1], image.shape[0])
+    if note is not None:
+        row["notes"].append(note)
+        err_console.print(f"[yellow]{escape(str(path))}: {escape(note)}[/]", highlight=False)
     row["_image"], row["_K"] = image, K
     return row
 
 
 def _print_row(row: dict[str, Any]) -> None:
     if row["T_cam_obj"] is None:
-        err_console.print(f"{row['image']}: {row['status']}", markup=False, highlight=False)
+        msg = row["status"] if row["image"] in row["status"] else f"{row['image']}: {row['status']}"
+        err_console.print(msg, markup=False, highlight=False, soft_wrap=True)
         return
     init, ref = row.get("initializer", {}), row.get("refiner", {})
     t = np.asarray(row["T_cam_obj"])[:3, 3]
@@ -271,7 +332,7 @@ class _progress:
         self._bar: Any = None
 
     def __enter__(self) -> Any:
-        if self.total <= 1:
+        if self.total <= 1 or not err_console.is_terminal:  # in a log, each image's own line is the progress
             return lambda: None
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
-from pgpose.cli._common import err_console, open_store
+from pgpose.cli._common import err_console, open_store, output_folder
 
 if TYPE_CHECKING:
     from pgpose.record import ObjectRecord
@@ -18,13 +18,14 @@ def render(
     out: Path = typer.Option(..., "--out", help="Output folder for the PNGs and the contact sheet."),
     store: Path = typer.Option(None, "--store", help="Record store folder (default: $PGPOSE_STORE or the user cache)."),
     key: str = typer.Option(None, "--key", help="Record key (default: the newest record of the object)."),
-    views: int = typer.Option(6, "--views", help="Reference views to render (farthest-point keyframes)."),
-    size: int = typer.Option(256, "--size", help="Longer image side of the renders in pixels."),
+    views: int = typer.Option(6, "--views", min=1, help="Reference views to render (farthest-point keyframes)."),
+    size: int = typer.Option(256, "--size", min=16, help="Longer image side of the renders in pixels."),
     data: Path = typer.Option(None, "--data", help="Object folder the record was built from (default: the folder "
                                                  "the record names; give it where the data has moved)."),
 ) -> None:
     """Render reference views of a record: RGB, planar depth and normals, plus a contact sheet."""
-    write_renders(open_store(store).load(object_name, key), out, views, size, data)
+    rec = open_store(store).load(object_name, key)
+    write_renders(rec, output_folder(out), views, size, data)
 
 
 def write_renders(rec: ObjectRecord, out: Path, views: int = 6, size: int = 256, data: Path | None = None) -> Path:

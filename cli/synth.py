@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
         size: int = typer.Option(512, "--size", help="side of the square crops color/{i}.png, pixels"),
         shapes: str = typer.Option("", "--shapes", help="comma-separated families (default: all, seeded order)"),
         test_sequences: int = typer.Option(1, "--test-sequences", help="number of test sequences <name>-2, ..."),
-        workers: int = typer.Option(0, "--workers", help="rendering processes (0: up to 2)"),
+        workers: int = typer.Option(0, "--workers", min=0, help="rendering processes (0: up to 2)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
     ) -> None:
         """Render a synthetic low-texture dataset in the OnePose layout.

@@ -20,6 +20,9 @@ def variants(
     if variant is not None:
         typer.echo(json.dumps(_variants.resolve(variant, set_).to_dict(), indent=2, sort_keys=True))
         return
+    if set_:
+        raise typer.BadParameter("--set applies to one variant: name it, e.g. pgpose variants full --set "
+                                 f"{set_[0]}", param_hint="--set")
     console = Console()
     table = Table(title="named variants (pgpose ablate --variant NAME)")
     table.add_column("variant", style="bold", no_wrap=True)

@@ -85,7 +85,7 @@ class Entry:
         config: the config dataclass its constructor takes, or None.
         source: ``"builtin"`` or the name of the distribution that registered it.
         module: the module that defines ``obj``.
-        description: first line of the object's docstring.
+        description: the first paragraph of the object's docstring, on one line.
     """
 
     kind: str
@@ -161,7 +161,7 @@ class Registry:
                     f"{kind} {name!r} is already registered by {existing.module} ({existing.source}); "
                     f"cannot register it again from {getattr(obj, '__module__', '?')} ({source})"
                 )
-            doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
+            doc = (getattr(obj, "__doc__", None) or "").strip().split("\n\n")[0].split()
             self._entries[kind][name] = Entry(
                 kind=kind,
                 name=name,
@@ -169,7 +169,7 @@ class Registry:
                 config=config,
                 source=source,
                 module=getattr(obj, "__module__", "?"),
-                description=doc[0] if doc else "",
+                description=" ".join(doc),
             )
             return obj
 

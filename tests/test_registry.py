@@ -50,6 +50,18 @@ def test_entry_metadata(reg: Registry) -> None:
     assert reg.list("feature", "th*") == ["thing"] and reg.list("feature", "x*") == []
 
 
+def test_description_is_the_docstrings_first_paragraph(reg: Registry) -> None:
+    @reg.register("refiner", "wrapped")
+    class Wrapped:
+        """A summary that goes on
+        over a second line.
+
+        Details that are not shown.
+        """
+
+    assert reg.get("refiner", "wrapped").description == "A summary that goes on over a second line."
+
+
 def test_duplicate_raises(reg: Registry) -> None:
     with pytest.raises(DuplicateComponentError, match="already registered"):
 

@@ -17,7 +17,7 @@ ENTRIES = [(e.kind, e.name) for e in registry.entries()]
 @pytest.mark.parametrize("kind,name", ENTRIES, ids=[f"{k}:{n}" for k, n in ENTRIES])
 def test_entry_is_documented(kind: str, name: str) -> None:
     e = registry.get(kind, name)
-    assert e.description, f"{kind} {name!r} needs a docstring (its first line is shown by `pgpose plugins`)"
+    assert e.description, f"{kind} {name!r} needs a docstring (its first paragraph is shown by `pgpose plugins`)"
     assert e.source == "builtin" or e.source
 
 

@@ -50,3 +50,16 @@ def test_write_png_is_atomic_and_returns_the_path(tmp_path) -> None:
     p = write_png(tmp_path / "a" / "b.png", img)
     assert p == tmp_path / "a" / "b.png" and [q.name for q in p.parent.iterdir()] == ["b.png"]
     assert cv2.imread(str(p))[0, 0].tolist() == [0, 0, 200]  # BGR on disk
+
+
+def test_put_label_wraps_and_shrinks_to_the_image() -> None:
+    from pgpose.pose.overlay import put_label
+
+    for side in (96, 256):
+        img = np.full((side, side, 3), 128, np.uint8)
+        put_label(img, "object not found: empty mask in the working crop")
+        drawn = np.nonzero((img != 128).any(axis=2))
+        assert len(drawn[0]) > 0
+        assert drawn[1].max() < side - 1 and drawn[0].max() < side - 1  # wrapped and shrunk to fit
+    blank = np.full((64, 64, 3), 7, np.uint8)
+    assert (put_label(blank, "   ") == 7).all()

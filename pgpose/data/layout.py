@@ -177,6 +177,8 @@ def load_matrix(path: Path, shape: tuple[int, int]) -> np.ndarray:
             arr = np.loadtxt(path, dtype=np.float64, ndmin=2)
     except ValueError as e:
         raise DataError(path, f"not a numeric text matrix ({e}); expected {shape[0]}x{shape[1]}") from None
+    if arr.size == 0:
+        raise DataError(path, f"the file is empty; expected a {shape[0]}x{shape[1]} text matrix")
     if arr.shape != shape:
         raise DataError(path, f"expected a {shape[0]}x{shape[1]} matrix, got {arr.shape[0]}x{arr.shape[1]}")
     return arr

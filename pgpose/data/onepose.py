@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 
 
 def find_objects(root: str | Path) -> list[Path]:
-    """Object folders under ``root``, sorted by name.
+    """Object folders under ``root``, sorted by name (hidden folders skipped).
 
     Args:
         root: a folder holding several object folders, or one object folder itself.
@@ -42,7 +42,8 @@ def find_objects(root: str | Path) -> list[Path]:
         raise DataError(root, "dataset folder not found")
     if layout.is_object_dir(root):
         return [root]
-    found = sorted(p for p in root.iterdir() if layout.is_object_dir(p))
+    # hidden folders (a ``.name.tmp`` left by an interrupted writer) are not objects
+    found = sorted(p for p in root.iterdir() if not p.name.startswith(".") and layout.is_object_dir(p))
     if not found:
         raise DataError(
             root,

@@ -186,6 +186,15 @@ def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: P
     return paths
 
 
+def _settings_line(settings: dict[str, Any]) -> str:
+    """The run's profile and its ``--set`` overrides (variant slots and build stages), for the
+    top of results.md (the variant name alone does not say what was overridden)."""
+    parts = [f"profile {settings['profile']}"] if settings.get("profile") else []
+    if settings.get("overrides"):
+        parts.append("overrides " + ", ".join(f"`--set {o}`" for o in settings["overrides"]))
+    return ("; ".join(parts) + "\n\n") if parts else ""
+
+
 def write_eval(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any], builds: list[dict[str, Any]],
                variant: dict[str, Any], settings: dict[str, Any], object_ids: dict[str, int]) -> list[Path]:
     """Write results.json/.csv/.md, bop.csv, variant.json and the plots; returns the paths."""
@@ -195,7 +204,7 @@ def write_eval(out: Path, rows: list[dict[str, Any]], summary: dict[str, Any], b
     paths = [
         atomic_write_text(out / "results.json", json.dumps(payload, indent=1)),
         atomic_write_text(out / "results.csv", rows_csv(rows)),
-        atomic_write_text(out / "results.md", f"# {settings.get('variant')}\n\n"
+        atomic_write_text(out / "results.md", f"# {settings.get('variant')}\n\n" + _settings_line(settings)
                           + table1_markdown(summary, settings.get("variant", ""), n_seeds)
                           + ("\n" + conf if (conf := confidence_markdown(rows)) else "")),
         atomic_write_text(out / "bop.csv", bop_csv(rows, object_ids, seed=settings.get("seeds", [0])[0])),

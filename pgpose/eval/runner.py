@@ -262,7 +262,7 @@ def best_hypothesis(poses: Sequence[Any], T_gt: np.ndarray, pts: np.ndarray, K: 
 def write_eval_overlay(path: Path, image: np.ndarray, K: np.ndarray, T_gt: np.ndarray, T_est: np.ndarray | None,
                        box3d: np.ndarray, row: dict[str, Any]) -> None:
     """Ground-truth box in white, the estimate in green (red when ADD(S) fails), with the error."""
-    from pgpose.pose.overlay import draw_pose
+    from pgpose.pose.overlay import draw_pose, put_label
     from pgpose.viz import write_png
 
     out = draw_pose(image, K, T_gt, box3d, color=(255, 255, 255), thickness=1)
@@ -272,9 +272,7 @@ def write_eval_overlay(path: Path, image: np.ndarray, K: np.ndarray, T_gt: np.nd
         label = f"ADD(S) {100 * row['refined']['adds'] / row['diameter']:.1f}% d"
     else:
         label = row["status"]
-    import cv2
-
-    cv2.putText(out, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 0), 1, cv2.LINE_AA)
+    put_label(out, label, scale=0.5, thickness=1)
     write_png(path, out)
 
 

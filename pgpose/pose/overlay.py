@@ -74,13 +74,71 @@ def draw_pose(image: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray, box3d: np
     return out
 
 
+def put_label(image: np.ndarray, text: str, scale: float = 0.6, color: tuple[int, int, int] = (255, 255, 0),
+              thickness: int = 2, margin: int = 6) -> np.ndarray:
+    """Draw ``text`` at the image's top left (in place), wrapped at word boundaries to the
+    image's width and, where the lines are still too wide or too many for the image, in a
+    smaller font (down to a third of ``scale``), each line on a dark band so it reads over any
+    background.
+
+    Args:
+        image: (H, W, 3) uint8 image, drawn into.
+        text: the label.
+        scale: OpenCV font scale at which the label is drawn where it fits.
+        color: RGB text colour.
+        thickness: stroke width in pixels.
+        margin: pixels left free at the image's left and right edges.
+
+    Returns:
+        ``image``.
+    """
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    width = max(image.shape[1] - 2 * margin, 1)
+    words = text.split()
+    if not words:
+        return image
+
+    def wide(s: str, sc: float) -> int:
+        return cv2.getTextSize(s, font, sc, thickness)[0][0]
+
+    def layout(sc: float) -> list[str]:
+        lines: list[str] = []
+        for w in words:
+            if lines and wide(f"{lines[-1]} {w}", sc) <= width:
+                lines[-1] = f"{lines[-1]} {w}"
+            else:
+                lines.append(w)
+        return lines
+
+    def fits(sc: float, lines: list[str]) -> bool:
+        (_, h), base = cv2.getTextSize("Ag", font, sc, thickness)
+        return max(wide(w, sc) for w in lines) <= width and margin + len(lines) * (h + base + 4) <= image.shape[0]
+
+    for k in range(9):  # the largest of nine scales from `scale` down to a third of it at which the label fits
+        sc = scale * (1 - k / 12)
+        lines = layout(sc)
+        if fits(sc, lines):
+            break
+    scale = sc
+    (_, h), base = cv2.getTextSize("Ag", font, scale, thickness)
+    y = margin
+    for line in lines:
+        if y + h + base > image.shape[0]:
+            break
+        cv2.rectangle(image, (margin - 2, y), (min(margin + wide(line, scale) + 2, image.shape[1] - 1), y + h + base + 2),
+                      (0, 0, 0), -1)
+        cv2.putText(image, line, (margin, y + h + 1), font, scale, color, thickness, cv2.LINE_AA)
+        y += h + base + 4
+    return image
+
+
 def write_overlay(path: str | Path, image: np.ndarray, K: np.ndarray, T_cam_obj: np.ndarray | None,
                   box3d: np.ndarray, label: str = "") -> Path:
     """Write the overlay PNG of a pose (the plain image with ``label`` when there is no pose)."""
     out = image if T_cam_obj is None else draw_pose(image, K, T_cam_obj, box3d)
     out = np.ascontiguousarray(out.copy())
     if label:
-        cv2.putText(out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 0), 2, cv2.LINE_AA)
+        put_label(out, label)
     from pgpose.viz import write_png
 
     return write_png(Path(path), out)

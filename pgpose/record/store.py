@@ -189,6 +189,13 @@ class RecordStore:
         """
         keys = self.keys(object_name)
         if not keys:
+            if self.root.exists() and not self.root.is_dir():
+                raise RecordError(self.root, "the record store is a file, not a folder; pass --store DIR "
+                                             f"(or set {ENV_VAR}) to the folder records are built into")
+            if not self.root.is_dir():
+                raise RecordError(self.root, f"no record store here (the folder does not exist): build a record "
+                                             f"first (pgpose build --data OBJ_DIR), or pass --store DIR (or set "
+                                             f"{ENV_VAR}) to where records were built")
             known = self.objects()
             raise RecordError(
                 self.root, f"no record of object {object_name!r}; known objects: {', '.join(known) if known else 'none'}"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 from pgpose.cli.main import main
 
@@ -17,7 +18,10 @@ def test_eval_writes_every_report(tiny_object, tiny_overrides, tmp_path, capsys)
     rc = main(["eval", "--data", str(tiny_object.parent), "--profile", "quick", "--store", str(tmp_path / "store"),
                "--out", str(out), "--workers", "1", *_overrides(tiny_overrides)])
     assert rc in (0, None)
-    assert "Traceback" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    # not a terminal: plain progress lines (stage step/total ... (elapsed)), not a cut-off live display
+    assert re.search(r"^\S+ \d+/\d+.* \(\d+ s\)$", err, re.M) and "…" not in err
     for name in ("results.json", "results.csv", "results.md", "bop.csv", "adds_curve.png", "per_object.png"):
         assert (out / name).is_file(), name
     res = json.loads((out / "results.json").read_text())
@@ -42,6 +46,16 @@ def test_eval_writes_every_report(tiny_object, tiny_overrides, tmp_path, capsys)
         assert rc in (0, None) and len(journal.read_text().splitlines()) == lines
     res = json.loads((out / "results.json").read_text())
     assert len(res["frames"]) == n and res["settings"]["overrides"][-1] == "pipeline.mask_rounds=0"
+    assert "profile quick; overrides" in (out / "results.md").read_text()
+    assert "`--set pipeline.mask_rounds=0`" in (out / "results.md").read_text()
+
+
+def test_eval_refuses_an_output_it_cannot_write_before_any_work(tiny_object, tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    rc = main(["eval", "--data", str(tiny_object.parent), "--profile", "quick", "--store", str(tmp_path / "store"),
+               "--out", str(tmp_path / "file"), "--workers", "1"])
+    assert rc == 2 and "must be a folder" in capsys.readouterr().err
+    assert not (tmp_path / "store").exists()  # nothing was built
 
 
 def test_ablate_rows_share_the_record(tiny_object, tiny_overrides, tmp_path, capsys):

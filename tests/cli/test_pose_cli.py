@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -152,8 +153,85 @@ def test_bad_K_file(setup, capsys) -> None:
     assert rc == 2 and "3x3" in err
 
 
-def test_variant_picks_a_record(setup, capsys) -> None:
+def test_variant_needs_its_representation(setup, capsys) -> None:
+    # the toy store holds a record of representation 'toy' only: a pgs variant must not run on it
     rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
                                   "--variant", "no-refiner", "--intrinsics", str(setup["root"] / "K.txt"),
                                   "--mask-dir", str(setup["masks"]), *FAST])
-    assert rc == 0 and "no record built for variant 'no-refiner'" in err
+    assert rc == 2 and rows == []
+    assert "representation 'pgs'" in err and "'toy'" in err and "pgpose build" in err and "Traceback" not in err
+
+
+def test_variant_picks_a_record(setup, capsys, tmp_path) -> None:
+    store = tmp_path / "store"
+    shutil.copytree(setup["store"], store)
+    meta_path = store / "toybox" / "toy-1" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta["variant"]["components"]["representation"] = "pgs"  # as if built for another pgs variant
+    meta_path.write_text(json.dumps(meta))
+    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", str(store), "--json",
+                                  "--variant", "no-refiner", "--intrinsics", str(setup["root"] / "K.txt"),
+                                  "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 0 and "no record built for variant 'no-refiner'; using the newest 'pgs' record" in err
+
+
+def _onepose_sequence(setup, root) -> tuple:
+    """Image 0 laid out as a OnePose sequence: color/0.png with its own K in intrin_ba/0.txt."""
+    seq = root / "toybox-2"
+    (seq / "color").mkdir(parents=True)
+    (seq / "intrin_ba").mkdir()
+    (seq / "color" / "0.png").write_bytes((setup["imgs"] / "0.png").read_bytes())
+    np.savetxt(seq / "intrin_ba" / "0.txt", K)
+    return seq, seq / "color" / "0.png"
+
+
+def test_onepose_intrinsics_beside_the_image_are_used(setup, capsys, tmp_path) -> None:
+    seq, img = _onepose_sequence(setup, tmp_path)
+    rc, rows, err = _run(capsys, [str(img), "--object", "toybox", "--store", setup["store"], "--json",
+                                  "--mask-dir", str(setup["masks"]), *FAST])
+    # without intrin_ba/0.txt the record's 128 x 128 K would be refused for this 160 x 128 image
+    assert rc == 0 and rows[0]["status"] == "ok" and rows[0]["intrinsics"] == str(seq / "intrin_ba" / "0.txt")
+    assert "OnePose intrinsics beside each image" in err
+    # the same image given its K explicitly reports that file
+    rc, rows, _ = _run(capsys, [str(img), "--object", "toybox", "--store", setup["store"], "--json",
+                                "--intrinsics", str(setup["root"] / "K.txt"), "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 0 and rows[0]["intrinsics"] == str(setup["root"] / "K.txt")
+
+
+def test_a_sequence_folder_points_to_its_images(setup, capsys, tmp_path) -> None:
+    seq, _ = _onepose_sequence(setup, tmp_path)
+    rc, _, err = _run(capsys, [str(seq), "--object", "toybox", "--store", setup["store"]])
+    assert rc == 2 and "color/" in err and str(seq / "color") in err
+
+
+def test_a_principal_point_outside_the_image_is_flagged(setup, capsys, tmp_path) -> None:
+    far = K.copy()
+    far[0, 2], far[1, 2] = 458.0, 353.0  # a 960 x 720 frame's K given for a 160 x 128 image
+    np.savetxt(tmp_path / "K_full.txt", far)
+    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
+                                  "--intrinsics", str(tmp_path / "K_full.txt"), "--mask-dir", str(setup["masks"]), *FAST])
+    assert rc == 0 and any("principal point (458.0, 353.0) lies outside the 160x128 image" in n for n in rows[0]["notes"])
+    assert "principal point" in err
+    rc, rows, _ = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", setup["store"], "--json",
+                                "--intrinsics", str(setup["root"] / "K.txt"), "--mask-dir", str(setup["masks"]), *FAST])
+    assert not any("principal point" in n for n in rows[0]["notes"])
+
+
+def test_a_missing_store_is_named(capsys, tmp_path) -> None:
+    (tmp_path / "img.png").write_bytes(b"")
+    rc, _, err = _run(capsys, [str(tmp_path / "img.png"), "--object", "box", "--store", str(tmp_path / "nostore")])
+    assert rc == 2 and "no record store here" in err and "--store" in err
+    (tmp_path / "afile").write_text("x")
+    rc, _, err = _run(capsys, [str(tmp_path / "img.png"), "--object", "box", "--store", str(tmp_path / "afile")])
+    assert rc == 2 and "is a file, not a folder" in err
+
+
+def test_an_empty_K_file_says_so(setup, capsys, tmp_path) -> None:
+    (tmp_path / "K.txt").write_text("")
+    rc, _, err = _run(capsys, [str(setup["imgs"]), "--object", "toybox", "--store", setup["store"],
+                               "--intrinsics", str(tmp_path / "K.txt")])
+    assert rc == 2 and "the file is empty" in err
+    (tmp_path / "K.txt").write_text("1 0 0\n0 1 0\n0 0 2\n")
+    rc, _, err = _run(capsys, [str(setup["imgs"]), "--object", "toybox", "--store", setup["store"],
+                               "--intrinsics", str(tmp_path / "K.txt")])
+    assert rc == 2 and err.count(str(tmp_path / "K.txt")) == 1 and "last row of K" in err

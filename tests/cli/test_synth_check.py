@@ -45,3 +45,38 @@ def test_synth_bad_arguments_are_one_line_errors(tmp_path: Path, capsys: pytest.
     assert main(["synth", "--out", str(tmp_path), "--shapes", "sphere", *SYNTH]) == 2
     err = capsys.readouterr().err
     assert "unknown shape families ['sphere']" in err and "Traceback" not in err
+
+
+def test_check_takes_data_as_an_option_and_skips_hidden_folders(synth_root: Path, capsys: pytest.CaptureFixture) -> None:
+    hidden = synth_root / ".0002-wedge-doorstop.tmp"
+    (hidden / "wedge-1").mkdir(parents=True)  # what an interrupted writer leaves
+    (hidden / "box3d_corners.txt").write_text("0 0 0\n")
+    try:
+        assert main(["check", "--data", str(synth_root)]) == 0
+        out = capsys.readouterr().out
+    finally:
+        import shutil
+
+        shutil.rmtree(hidden)
+    assert "ok: 1 object(s)" in out and ".tmp" not in out
+    assert main(["check"]) == 2
+    assert "DATA or --data" in capsys.readouterr().err
+
+
+def test_a_failed_synth_leaves_no_half_written_object(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+
+    gen = importlib.import_module("pgpose.data.synth.generate")  # the module (the package exports its function)
+
+    def broken(job):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(gen, "_render_and_write", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        gen.generate(tmp_path, 1, 0, 2, 2, 48, shapes=["box"], progress=False, workers=1)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_synth_workers_must_not_be_negative(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["synth", "--out", str(tmp_path), "--workers", "-3", "--objects", "1", "--quiet"]) == 2
+    assert "greater than or equal to 0" in capsys.readouterr().err

@@ -25,3 +25,8 @@ def test_variants_lists_each_composition_and_override(columns, capsys, monkeypat
         assert "+".join(comps[s] for s in _variants.COMPOSITE_SLOTS) in out
         for o in spec.overrides:  # folded at 80 columns, never cut with an ellipsis
             assert f"--set{o}" in out, (name, o)
+
+
+def test_set_without_a_variant_is_an_error(capsys):
+    assert main(["variants", "--set", "refiner.iterations=[5]"]) == 2
+    assert "name it" in capsys.readouterr().err

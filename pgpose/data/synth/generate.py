@@ -141,6 +141,7 @@ def generate(
     Raises:
         ConfigError: a count or size is out of range, or a family is unknown.
     """
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     if frames_ref < 1 or frames_test < 1 or test_sequences < 1:
@@ -156,8 +157,10 @@ def generate(
     total = n_objects * (frames_ref + test_sequences * frames_test)
     written = []
     with contextlib.ExitStack() as stack:
+        console = Console(stderr=True)  # a live bar only on a terminal: in a log it would be one cut-off frame
         bar = stack.enter_context(Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                           TimeRemainingColumn(), disable=not progress))
+                                           TimeRemainingColumn(), console=console,
+                                           disable=not progress or not console.is_terminal))
         task = bar.add_task("synth", total=total)
         run: Callable = map
         if workers > 1:
@@ -179,31 +182,35 @@ def _generate_object(out_dir: Path, k: int, family: str, seed: int, frames_ref: 
     tmp = out_dir / f".{folder}.tmp"
     if tmp.exists():
         shutil.rmtree(tmp)
-    box3d = shape.box3d()
-    diameter = points_diameter(shape.vertices)
-    write_object_files(tmp, box3d, diameter, shape.model_ply())
-    write_object_meta(tmp, shape.symmetric)
-    sheet_rows = []
-    for s in range(1, test_sequences + 2):
-        reference = s == 1
-        n = frames_ref if reference else frames_test
-        seeds = [seed, k, s]
-        describe(f"{folder} {shape.family}-{s}")
-        cam = full_camera(np.random.default_rng(seeds + [10**6]), *full_size)
-        lighting = random_lighting(np.random.default_rng(seeds + [10**6 + 1]), 2 if reference else 3,
-                                   warmth=-0.3 if reference else 0.4)
-        seq_dir = tmp / f"{shape.family}-{s}"
-        write_intrinsics(seq_dir, cam.K)
-        show = set(np.linspace(0, n - 1, min(SHEET_COLUMNS, n)).round().astype(int).tolist())
-        specs = _frame_specs(box3d, diameter, cam, size, n, reference, seeds)
-        jobs = [(folder, shape, spec, cam, lighting, box3d, seq_dir, i, i in show) for i, spec in enumerate(specs)]
-        row = []
-        for shown in run(_render_and_write, jobs):
-            if shown is not None:
-                row.append(shown)
-            advance()
-        sheet_rows.append((f"{shape.family}-{s} ({'reference' if reference else 'test'})", row))
-    write_png(tmp / "contact_sheet.png", contact_sheet(sheet_rows, box3d))
+    try:
+        box3d = shape.box3d()
+        diameter = points_diameter(shape.vertices)
+        write_object_files(tmp, box3d, diameter, shape.model_ply())
+        write_object_meta(tmp, shape.symmetric)
+        sheet_rows = []
+        for s in range(1, test_sequences + 2):
+            reference = s == 1
+            n = frames_ref if reference else frames_test
+            seeds = [seed, k, s]
+            describe(f"{folder} {shape.family}-{s}")
+            cam = full_camera(np.random.default_rng(seeds + [10**6]), *full_size)
+            lighting = random_lighting(np.random.default_rng(seeds + [10**6 + 1]), 2 if reference else 3,
+                                       warmth=-0.3 if reference else 0.4)
+            seq_dir = tmp / f"{shape.family}-{s}"
+            write_intrinsics(seq_dir, cam.K)
+            show = set(np.linspace(0, n - 1, min(SHEET_COLUMNS, n)).round().astype(int).tolist())
+            specs = _frame_specs(box3d, diameter, cam, size, n, reference, seeds)
+            jobs = [(folder, shape, spec, cam, lighting, box3d, seq_dir, i, i in show) for i, spec in enumerate(specs)]
+            row = []
+            for shown in run(_render_and_write, jobs):
+                if shown is not None:
+                    row.append(shown)
+                advance()
+            sheet_rows.append((f"{shape.family}-{s} ({'reference' if reference else 'test'})", row))
+        write_png(tmp / "contact_sheet.png", contact_sheet(sheet_rows, box3d))
+    except BaseException:  # an error or Ctrl-C leaves no half-written object folder behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     if final.exists():
         shutil.rmtree(final)
     tmp.rename(final)
