@@ -48,6 +48,9 @@ def demo(
         for p in report.problems:
             err_console.print(f"[red]{p}")
         raise typer.Exit(2)
+    n_frames = sum(o.frames for o in report.objects)
+    err_console.print(f"{len(dirs)} objects, {n_frames} frames in {data}: {', '.join(d.name for d in dirs)} "
+                      "(a contact sheet in each)", highlight=False, soft_wrap=True)
     err_console.rule("2/3 build the records and estimate every test frame")
     settings = EvalSettings(variant="full", overrides=list(set_), seeds=[seed], profile=profile, query_masks="learned",
                             overlays=6, workers=workers)
@@ -59,10 +62,10 @@ def demo(
         write_renders(store.load(b["object"], rec_path.name), out / "renders" / b["object"], views=6, size=256)
     print_summary(console, res["summary"], f"demo: full variant ({profile} profile), {len(dirs)} objects", 1)
     console.print(f"[bold green]demo done[/] in {time.perf_counter() - t0:.0f} s")
-    console.print(f"  results   {out / 'results'}/results.md, results.json, results.csv, bop.csv")
-    console.print(f"  plots     {out / 'results'}/adds_curve.png, per_object.png")
-    console.print(f"  overlays  {out / 'results'}/overlays/<object>/*.png (white: ground truth, green/red: estimate)")
-    console.print(f"  renders   {out / 'renders'}/<object>/contact_sheet.png; data sheets {data}/<object>/contact_sheet.png")
+    console.print(f"  results   {out / 'results'}/results.md, results.json, results.csv, bop.csv", soft_wrap=True)
+    console.print(f"  plots     {out / 'results'}/adds_curve.png, per_object.png", soft_wrap=True)
+    console.print(f"  overlays  {out / 'results'}/overlays/<object>/*.png (white: ground truth, green/red: estimate)", soft_wrap=True)
+    console.print(f"  renders   {out / 'renders'}/<object>/contact_sheet.png; data sheets {data}/<object>/contact_sheet.png", soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

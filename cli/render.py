@@ -82,7 +82,7 @@ def write_renders(rec: ObjectRecord, out: Path, views: int = 6, size: int = 256,
         rows["reference"].append(ref)
     sheet = image_grid([(k, v) for k, v in rows.items()])
     write_png(out / "contact_sheet.png", sheet)
-    err_console.print(f"wrote {3 * len(idx)} renders and {out / 'contact_sheet.png'} from record {rec.path}")
+    err_console.print(f"wrote {3 * len(idx)} renders and {out / 'contact_sheet.png'} from record {rec.path}", soft_wrap=True)
     return out / "contact_sheet.png"
 
 

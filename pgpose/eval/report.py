@@ -145,7 +145,8 @@ def _save_figure(fig: Any, path: Path) -> None:
 
 
 def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: Path, title: str) -> list[Path]:
-    """ADD(S) accuracy-threshold curves and per-object bars as PNG."""
+    """ADD(S) accuracy-threshold curves and per-object bars (their values on top; error bars,
+    the std over seeds, where there are several) as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,12 +175,15 @@ def plot_results(rows: Sequence[dict[str, Any]], summary: dict[str, Any], out: P
     for i, tag in enumerate(("init", "refined")):
         vals = [summary["objects"][o][f"{tag}/adds_0.1d"]["mean"] for o in objs] + [summary["average"][f"{tag}/adds_0.1d"]["mean"]]
         errs = [summary["objects"][o][f"{tag}/adds_0.1d"]["std"] for o in objs] + [summary["average"][f"{tag}/adds_0.1d"]["std"]]
-        ax.bar(x + (i - 0.5) * 0.38, vals, 0.38, yerr=errs, label=tag, capsize=3)
+        spread = errs if any(e > 0 for e in errs) else None  # error bars only where seeds disagree
+        bars = ax.bar(x + (i - 0.5) * 0.38, vals, 0.38, yerr=spread, label=tag, capsize=3)
+        ax.bar_label(bars, fmt="%.0f", fontsize=7, padding=2)
     ax.set_xticks(x, [*objs, "avg"])
     ax.set_ylabel("ADD(S)@0.1d (%)")
-    ax.set_ylim(0, 100)
+    ax.set_ylim(0, 115)  # room above 100 for the values and the legend
+    ax.set_yticks(range(0, 101, 20))
     ax.set_title(title)
-    ax.legend()
+    ax.legend(loc="upper left", ncol=2, fontsize=8)
     fig.tight_layout()
     paths.append(out / "per_object.png")
     _save_figure(fig, paths[-1])
