@@ -4,9 +4,12 @@ An object-like scene (flat Gaussians tiling the faces of a box, SH degree 1, as 
 rendered at a true pose to make the query crop and mask; the ``gs`` refiner then starts from the
 true pose turned by ``--deg`` degrees and shifted by ``--cm`` cm, once with
 ``refiner.posed=false`` (every step re-projects through the general ``cpu`` rasterizer and
-differentiates it with autograd) and once with ``posed=true`` (object-frame factors precomputed,
-analytic pose gradient). Both must land on the same pose; the table gives milliseconds per step
-(render, loss and backward), the ratio, and the largest difference of the two refined poses.
+differentiates it with autograd), once with ``posed=true`` (object-frame factors precomputed,
+analytic pose gradient) and once with the posed path and ``colour_pose_grad=false`` (the
+view-dependent colour passes no gradient on to the pose: no SH backward). The first two must
+land on the same pose; the third on nearly the same. The table gives milliseconds per step
+(render, loss and backward), the ratio to the general path, and the largest difference of each
+path's refined poses from the general path's.
 Threads as the refiner uses them (1 torch thread; ``--numba-threads`` for compositing).
 
 Usage::
@@ -60,35 +63,44 @@ def _query(model, T: np.ndarray, size: int):
     return img, K, out["alpha"].numpy() > 0.5
 
 
+#: The paths compared: name -> refiner config overrides (the first is the baseline of the ratios).
+PATHS = {
+    "general": {"posed": False, "colour_pose_grad": True},
+    "posed": {"posed": True, "colour_pose_grad": True},
+    "posed, colour without pose gradient": {"posed": True, "colour_pose_grad": False},
+}
+
+
 def measure(n: int, trials: int, deg: float, cm: float, size: int) -> list[dict]:
-    """Refine ``trials`` perturbed poses with each path; one row per path."""
+    """Refine ``trials`` perturbed poses with each path of :data:`PATHS`; one row per path."""
     from pgpose.refiners.gs import GSRefiner, GSRefinerConfig
 
     model, T = _model(n, 0)
     img, K, mask = _query(model, T, size)
     center = model.means.double().mean(0).numpy()
     refiners = {}
-    for posed in (False, True):
-        ref = GSRefiner(GSRefinerConfig(posed=posed))
+    for name, cfg in PATHS.items():
+        ref = GSRefiner(GSRefinerConfig(**cfg))
         ref.attach_gaussians(model, 0.23, center)
         ref.refine(img, K, mask, T)  # warm-up: numba kernels load from their cache
-        refiners[posed] = ref
-    per_step = {False: [], True: []}
-    steps = {False: 0, True: 0}
-    poses = {False: [], True: []}
-    for k in range(trials):  # the two paths alternate, so drifts of the machine's speed hit both alike
+        refiners[name] = ref
+    per_step = {name: [] for name in PATHS}
+    steps = dict.fromkeys(PATHS, 0)
+    poses = {name: [] for name in PATHS}
+    names = list(PATHS)
+    for k in range(trials):  # the paths take turns in a rotating order, so drifts of the machine's speed hit all alike
         start = perturb(T, center, deg, cm, np.random.default_rng(k))
-        for posed in ((False, True) if k % 2 == 0 else (True, False)):
-            r = refiners[posed].refine(img, K, mask, start)
-            per_step[posed].append(r.seconds / max(r.iterations, 1))
-            steps[posed] += r.iterations
-            poses[posed].append(r.T_cam_obj)
-    rows = [{"gaussians": n, "path": "posed" if posed else "general",
-             "ms_per_step": 1e3 * statistics.median(per_step[posed]), "steps": steps[posed]} for posed in (False, True)]
-    diff = max(float(np.abs(a - b).max()) for a, b in zip(poses[False], poses[True], strict=True))
+        for name in names[k % len(names):] + names[:k % len(names)]:
+            r = refiners[name].refine(img, K, mask, start)
+            per_step[name].append(r.seconds / max(r.iterations, 1))
+            steps[name] += r.iterations
+            poses[name].append(r.T_cam_obj)
+    base = names[0]
+    rows = [{"gaussians": n, "path": name, "ms_per_step": 1e3 * statistics.median(per_step[name]), "steps": steps[name],
+             "max_pose_diff": max(float(np.abs(a - b).max()) for a, b in zip(poses[base], poses[name], strict=True))}
+            for name in names]
     for r in rows:
         r["speed_up"] = rows[0]["ms_per_step"] / r["ms_per_step"]
-        r["max_pose_diff"] = diff
     return rows
 
 

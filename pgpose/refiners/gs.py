@@ -105,6 +105,9 @@ class GSRefinerConfig:
     min_opacity: float = cfg_field(0.1, "Gaussians with lower opacity are not rendered (0.02 -> 0.1: refined ADD(S) "
                                         "+1.6-1.7 points on three evaluations, the default profile's refinement "
                                         "2.83 -> 2.46 s per frame)")
+    colour_pose_grad: bool = cfg_field(True, "the view-dependent colour (SH along each Gaussian's viewing direction) "
+                                             "passes its gradient on to the pose; False renders the same image with "
+                                             "the pose gradient of the geometry alone and skips the SH backward")
     backend: str = cfg_field("auto", "rasterizer backend")
     posed: bool = cfg_field(True, "on the CPU, render through the posed fast path (object-frame factors precomputed, "
                                   "analytic pose gradient of the projection; same result as the general rasterizer)")
@@ -156,7 +159,8 @@ class GSRefiner:
         self._diameter = float(diameter)
 
     def _render(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
-        return self._g.render(K, T, size, self.cfg.backend, channels="rgbn" if self.cfg.photometric == "relit" else "rgb")
+        return self._g.render(K, T, size, self.cfg.backend, channels="rgbn" if self.cfg.photometric == "relit" else "rgb",
+                              colour_grad=self.cfg.colour_pose_grad)
 
     def _loss(self, T: torch.Tensor, K: torch.Tensor, size: tuple[int, int], target: torch.Tensor, mask: torch.Tensor,
               dist: torch.Tensor, outside: torch.Tensor, kp: tuple[torch.Tensor, torch.Tensor, torch.Tensor, float] | None = None,

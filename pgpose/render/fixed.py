@@ -9,6 +9,7 @@ import torch
 
 from pgpose.render.posed import PosedGaussians
 from pgpose.render.rasterize import pick_backend, rasterize
+from pgpose.render.sh import eval_sh
 
 
 class FixedGaussians:
@@ -38,15 +39,24 @@ class FixedGaussians:
             if posed and dev.type == "cpu" else None
 
     def render(self, K: torch.Tensor, T: torch.Tensor, size: tuple[int, int], backend: str = "auto",
-               channels: str = "all") -> dict[str, torch.Tensor]:
+               channels: str = "all", colour_grad: bool = True) -> dict[str, torch.Tensor]:
         """:func:`pgpose.render.rasterize` of the object at pose ``T``; ``size`` is ``(width, height)``.
 
         ``channels="rgb"`` lets the posed path composite colour and alpha only (the other
-        backends return every output regardless).
+        backends return every output regardless). ``colour_grad=False``: the view-dependent
+        colour is evaluated at ``T`` without passing a gradient on to it (see
+        :meth:`PosedGaussians.render`).
         """
         if self._posed is not None and (backend == "cpu" or (backend == "auto" and pick_backend(T.device) == "cpu")):
-            return self._posed.render(K, T, size[0], size[1], channels=channels)
-        return rasterize(self.means, self.quats, self.scales, self.opacities, self.colors, K, T, size[0], size[1],
+            return self._posed.render(K, T, size[0], size[1], channels=channels, colour_grad=colour_grad)
+        colors = self.colors
+        if not colour_grad and colors.dim() == 3:
+            with torch.no_grad():
+                Td = T.detach().to(colors.dtype)
+                dirs = self.means - (-(Td[:3, :3].transpose(0, 1) @ Td[:3, 3]))
+                dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+                colors = eval_sh(colors, dirs, int(round(colors.shape[1] ** 0.5)) - 1)
+        return rasterize(self.means, self.quats, self.scales, self.opacities, colors, K, T, size[0], size[1],
                          backend=backend)
 
 

@@ -112,7 +112,7 @@ class PosedGaussians:
 
     def render(self, K: torch.Tensor, T_cam_obj: torch.Tensor, width: int, height: int, *,
                background: torch.Tensor | None = None, near: float = 0.01, channels: str = "all",
-               ) -> dict[str, torch.Tensor]:
+               colour_grad: bool = True) -> dict[str, torch.Tensor]:
         """Render at pose ``T_cam_obj``; outputs as :func:`pgpose.render.rasterize`.
 
         Args:
@@ -126,6 +126,11 @@ class PosedGaussians:
                 needs) or ``"rgbn"`` (colour, alpha and the alpha-blended camera-frame normal:
                 what a relit photometric term needs); ``radii``, ``means2d`` and ``depths``
                 come with each.
+            colour_grad: whether the view-dependent colour (SH evaluated along each Gaussian's
+                viewing direction) passes its gradient on to the pose. False evaluates the
+                colours at the pose without it: the same image, a pose gradient from the
+                geometry alone, and no SH backward (about a quarter of a refinement step's time
+                at degree 1). Irrelevant for RGB colours (no view dependence).
 
         Returns:
             The rasterizer's output dict, in ``T_cam_obj``'s dtype.
@@ -157,10 +162,11 @@ class PosedGaussians:
         if self.sh_degree is None:
             rgb = self.colors.to(dtype)
         else:
-            cam_centre = -(R.transpose(0, 1) @ t)
-            dirs = self.means.to(dtype) - cam_centre
-            dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-            rgb = eval_sh(self.colors.to(dtype), dirs, self.sh_degree)
+            with torch.set_grad_enabled(colour_grad and torch.is_grad_enabled()):
+                cam_centre = -(R.transpose(0, 1) @ t)
+                dirs = self.means.to(dtype) - cam_centre
+                dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+                rgb = eval_sh(self.colors.to(dtype), dirs, self.sh_degree)
         opac = self.opacities.to(dtype)
         if channels == "all":
             features = torch.cat((rgb, z[:, None], normal, distance[:, None]), dim=-1)

@@ -138,3 +138,35 @@ def test_rgbn_channels_give_the_same_normal_and_its_pose_gradient(scene):
     for k in ("rgb", "alpha", "normal"):
         torch.testing.assert_close(res["rgbn"][0][k], res["all"][0][k], atol=1e-6, rtol=1e-6)
     torch.testing.assert_close(res["rgbn"][1], res["all"][1], atol=1e-4, rtol=1e-5)
+
+
+@pytest.mark.parametrize("posed", [True, False])
+def test_colour_without_pose_gradient_is_the_geometry_gradient(scene, posed):
+    """``colour_grad=False``: the same image; the pose gradient of a render whose colours are the
+    SH evaluated at the pose and held fixed (the view dependence passes no gradient on)."""
+    from pgpose.render.sh import eval_sh
+
+    s = scene(150, seed=13, width=41, height=29, sh_degree=1)
+    model = GaussianModel(means=s["means"], quats=s["quats"], log_scales=s["scales"].log(),
+                          opacity_logits=torch.logit(s["opacities"]), sh=s["colors"])
+    fixed = FixedGaussians(model, 0.0, posed=posed)
+    T0 = s["T_cam_world"]
+    cam = -(T0[:3, :3].T @ T0[:3, 3])
+    dirs = s["means"] - cam
+    rgb = eval_sh(s["colors"], dirs / dirs.norm(dim=-1, keepdim=True), 1).detach()
+    constant = FixedGaussians(GaussianModel(means=s["means"], quats=s["quats"], log_scales=s["scales"].log(),
+                                            opacity_logits=torch.logit(s["opacities"]), sh=rgb[:, None, :] * 0), 0.0,
+                              posed=posed)
+    constant.colors = rgb  # RGB colours, view-independent (the posed path takes them as they are)
+    if constant._posed is not None:
+        constant._posed = PosedGaussians(constant.means, constant.quats, constant.scales, constant.opacities, rgb)
+    res = {}
+    for name, g, kw in (("free", fixed, {}), ("detached", fixed, {"colour_grad": False}), ("constant", constant, {})):
+        xi = torch.zeros(6, requires_grad=True)
+        out = g.render(s["K"], perturb_pose(T0, xi), (41, 29), backend="cpu", channels="rgb", **kw)
+        (out["rgb"].square().sum() + 3.0 * out["alpha"].sum()).backward()
+        res[name] = (out["rgb"].detach(), xi.grad)
+    torch.testing.assert_close(res["detached"][0], res["free"][0], atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(res["detached"][0], res["constant"][0], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(res["detached"][1], res["constant"][1], atol=1e-4, rtol=1e-4)
+    assert not torch.allclose(res["detached"][1], res["free"][1], atol=1e-6, rtol=1e-5)  # the SH term is gone
