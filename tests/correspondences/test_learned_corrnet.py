@@ -644,3 +644,30 @@ def test_training_summary(tmp_path):
     assert "L1 0.287" in line and "IoU 0.92" in line
     (tmp_path / "corrnet.json").write_text(json.dumps({**stats, "members": 2, "precision": "bfloat16"}))
     assert training_summary(tmp_path).startswith("correspondence networks: 2 (bfloat16)")
+
+
+class _RedIsObject:
+    """A stand-in network: the object probability of a pixel is its red channel (at stride 2)."""
+
+    def predict(self, image, size=None):
+        from types import SimpleNamespace
+
+        w, h = size or (128, 128)
+        small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        return SimpleNamespace(prob=small[..., 0].astype(np.float32) / 255.0)
+
+
+def test_localisation_verifies_its_candidates_on_their_crops():
+    """A large faint decoy outweighs a small sure object at the coarse pass; with candidates=3
+    the crops are segmented again and the object, whose crop mask is surer, wins."""
+    frame = np.zeros((240, 320, 3), np.uint8)
+    frame[20:140, 20:140, 0] = 195  # decoy: probability 0.76, mass 120^2 * 0.76
+    frame[160:210, 230:280, 0] = 255  # object: probability 1.0, mass 50^2
+    boxes = {}
+    for k in (1, 3):
+        seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(320,), candidates=k, prior_weight=0.0))
+        seg.model = _RedIsObject()
+        boxes[k], score, _ = seg.localize_map(frame)
+        assert score > 0.7
+    assert 10 <= boxes[1][0] <= 30 and 130 <= boxes[1][2] <= 150  # the decoy
+    assert 220 <= boxes[3][0] <= 240 and 270 <= boxes[3][2] <= 290 and 150 <= boxes[3][1] <= 170  # the object

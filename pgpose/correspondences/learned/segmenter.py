@@ -23,6 +23,9 @@ class LearnedSegmenterConfig:
     scales: tuple[int, ...] = cfg_field((128, 256, 384), "longer side (pixels) of the full frame fed to the network")
     margin: float = cfg_field(1.25, "crop side around the coarse detection, as a multiple of its larger side")
     min_score: float = cfg_field(0.5, "a coarse detection needs this mean object probability")
+    candidates: int = cfg_field(1, "coarse detections (the components with the most probability mass, over all "
+                                   "scales, one per place) whose crops are segmented again; the one whose crop "
+                                   "mask scores highest is the object (1: the strongest detection alone)")
     grabcut: bool = cfg_field(True, "sharpen crop masks with GrabCut seeded by the probabilities "
                                     "(demo objects: mean mask IoU 0.67 -> 0.78)")
     grabcut_fg: float = cfg_field(0.95, "GrabCut seed: probabilities at or above this are certain object")
@@ -65,6 +68,28 @@ def _check_image(image: np.ndarray, where: str) -> np.ndarray:
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ShapeError(f"{where}: expected an (H, W, 3) uint8 RGB image, got {image.shape} {image.dtype}")
     return image
+
+
+def _components(binary: np.ndarray, prob: np.ndarray, k: int) -> list[tuple[np.ndarray, float, float]]:
+    """The ``k`` connected components with the largest probability mass: ``(mask, mass, mean
+    probability)`` each, largest first."""
+    n, labels, _, _ = cv2.connectedComponentsWithStats(binary.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return []
+    mass = np.bincount(labels.ravel(), weights=prob.ravel(), minlength=n)[1:]
+    out = []
+    for i in np.argsort(-mass, kind="stable")[:k]:
+        comp = labels == i + 1
+        out.append((comp, float(mass[i]), float(prob[comp].mean())))
+    return out
+
+
+def _box_iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
 
 
 def _largest_component(binary: np.ndarray, prob: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -207,25 +232,41 @@ class LearnedSegmenter:
         image = _check_image(image, "LearnedSegmenter.localize")
         model = self._model()
         H, W = image.shape[:2]
-        best: tuple[float, tuple[float, float, float, float], np.ndarray] | None = None
+        found: list[tuple[float, tuple[float, float, float, float], np.ndarray]] = []
         for side in self.cfg.scales:
             s = side / max(H, W)
             w = max(DIVISOR, int(round(W * s / DIVISOR)) * DIVISOR)
             h = max(DIVISOR, int(round(H * s / DIVISOR)) * DIVISOR)
             pred = model.predict(image, (w, h))
-            comp, score = _largest_component(pred.prob > self.cfg.threshold, pred.prob)
-            if comp is None or score < self.cfg.min_score:
-                continue
-            mass = float(pred.prob[comp].sum()) * (W / pred.prob.shape[1]) * (H / pred.prob.shape[0])
-            ii, jj = np.nonzero(comp)
             gx, gy = W / pred.prob.shape[1], H / pred.prob.shape[0]
-            box = (jj.min() * gx, ii.min() * gy, (jj.max() + 1) * gx, (ii.max() + 1) * gy)
-            if best is None or mass * score > best[0]:
-                best = (mass * score, box, pred.prob)
-        if best is None:
+            for comp, mass, score in _components(pred.prob > self.cfg.threshold, pred.prob, self.cfg.candidates):
+                if score < self.cfg.min_score:
+                    continue
+                ii, jj = np.nonzero(comp)
+                box = (jj.min() * gx, ii.min() * gy, (jj.max() + 1) * gx, (ii.max() + 1) * gy)
+                found.append((mass * gx * gy * score, box, pred.prob))
+        if not found:
             return (0.0, 0.0, float(W), float(H)), 0.0, None
-        x0, y0, x1, y1 = best[1]
-        full = cv2.resize(best[2].astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        found.sort(key=lambda c: -c[0])  # stable: a tie keeps the coarser scale first
+        kept: list[tuple[float, tuple[float, float, float, float], np.ndarray]] = []
+        for c in found:  # one candidate per place: the strongest of the boxes that overlap
+            if all(_box_iou(c[1], k[1]) < 0.5 for k in kept):
+                kept.append(c)
+        best = None
+        for _, box, prob in kept[:self.cfg.candidates]:
+            out = self._refine_box(image, box, prob)
+            if best is None or out[1] > best[1]:
+                best = out
+        return best
+
+    def _refine_box(self, image: np.ndarray, box: tuple[float, float, float, float], prob: np.ndarray,
+                    ) -> tuple[tuple[float, float, float, float], float, np.ndarray]:
+        """A coarse detection's square crop segmented again at the network's resolution: the
+        final box, the crop mask's score (its mean object probability) and the frame-sized
+        probabilities of the detection's scale."""
+        H, W = image.shape[:2]
+        x0, y0, x1, y1 = box
+        full = cv2.resize(prob.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         side = max(x1 - x0, y1 - y0) * self.cfg.margin
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         X0, Y0 = int(np.floor(cx - side / 2)), int(np.floor(cy - side / 2))
