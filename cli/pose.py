@@ -12,9 +12,8 @@ import typer
 from pgpose.cli._common import err_console, open_store, output_folder
 from rich.markup import escape
 
+from pgpose.data.layout import IMAGE_SUFFIXES as _SUFFIXES
 from pgpose.errors import DataError, PgposeError, RecordError
-
-_SUFFIXES = (".png", ".jpg", ".jpeg")
 
 
 def expand_images(items: list[str]) -> list[Path]:
@@ -74,11 +73,13 @@ def onepose_K_file(image: Path) -> Path | None:
     """The intrinsics a OnePose sequence keeps for ``image``, when it is one of its frames:
     ``intrin_ba/{stem}.txt`` for a crop in ``color/`` (each crop has its own K), the sequence's
     ``intrinsics.txt`` for a full frame in ``color_full/``; None otherwise."""
+    from pgpose.data import layout
+
     seq = image.parent.parent
-    if image.parent.name == "color":
-        f = seq / "intrin_ba" / f"{image.stem}.txt"
-    elif image.parent.name == "color_full":
-        f = seq / "intrinsics.txt"
+    if image.parent.name == layout.COLOR_DIR:
+        f = seq / layout.INTRIN_DIR / f"{image.stem}.txt"
+    elif image.parent.name == layout.FULL_DIR:
+        f = seq / layout.INTRINSICS_FILE
     else:
         return None
     return f if f.is_file() else None
@@ -175,8 +176,10 @@ def pose(
     err_console.print(how)
     K_all = None
     ref_size = None
+    beside_K: dict[Path, Path | None] = {}
     if intrinsics is None:
-        beside = sum(onepose_K_file(p) is not None for p in paths)
+        beside_K = {p: onepose_K_file(p) for p in paths}
+        beside = sum(f is not None for f in beside_K.values())
         if record.meta.intrinsics is None and beside < len(paths):
             raise RecordError(record.path, "the record has no reference intrinsics; pass --intrinsics")
         K_all = None if record.meta.intrinsics is None else np.asarray(record.meta.intrinsics)
@@ -208,7 +211,7 @@ def pose(
     n_ok = n_input_errors = 0
     with _progress(len(paths)) as advance:
         for p, name in zip(paths, names):
-            row = _estimate_one(pipe, p, K_all, ref_size, intrinsics, mask_dir, read_image, read_mask)
+            row = _estimate_one(pipe, p, K_all, ref_size, intrinsics, beside_K.get(p), mask_dir, read_image, read_mask)
             if row["T_cam_obj"] is not None:
                 n_ok += 1
             n_input_errors += bool(row.pop("_input_error", False))
@@ -262,7 +265,8 @@ def _with_parents(path: Path, depth: int) -> str:
 
 
 def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, ref_size: list[int] | None,
-                  intrinsics: Path | None, mask_dir: Path | None, read_image: Any, read_mask: Any) -> dict[str, Any]:
+                  intrinsics: Path | None, beside_K: Path | None, mask_dir: Path | None, read_image: Any,
+                  read_mask: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"image": str(path), "T_cam_obj": None, "status": ""}
     try:
         image = read_image(path)
@@ -270,9 +274,9 @@ def _estimate_one(pipe: Any, path: Path, K_all: np.ndarray | None, ref_size: lis
             k_file = intrinsics if intrinsics.is_file() else intrinsics / f"{path.stem}.txt"
             K = K_all if K_all is not None else read_K(k_file)
             row["intrinsics"] = str(k_file)
-        elif (k_file := onepose_K_file(path)) is not None:
-            K = read_K(k_file)
-            row["intrinsics"] = str(k_file)
+        elif beside_K is not None:  # onepose_K_file(path), looked up once in pose()
+            K = read_K(beside_K)
+            row["intrinsics"] = str(beside_K)
         else:
             if ref_size is not None and list(image.shape[1::-1]) != list(ref_size):
                 raise DataError(path, f"the image is {image.shape[1]}x{image.shape[0]} px, the record's reference "

@@ -9,7 +9,7 @@ import torch
 
 from pgpose.render.posed import PosedGaussians
 from pgpose.render.rasterize import pick_backend, rasterize
-from pgpose.render.sh import eval_sh
+from pgpose.render.sh import view_colors
 
 
 class FixedGaussians:
@@ -53,9 +53,7 @@ class FixedGaussians:
         if not colour_grad and colors.dim() == 3:
             with torch.no_grad():
                 Td = T.detach().to(colors.dtype)
-                dirs = self.means - (-(Td[:3, :3].transpose(0, 1) @ Td[:3, 3]))
-                dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-                colors = eval_sh(colors, dirs, int(round(colors.shape[1] ** 0.5)) - 1)
+                colors = view_colors(colors, self.means, Td[:3, :3], Td[:3, 3], int(round(colors.shape[1] ** 0.5)) - 1)
         return rasterize(self.means, self.quats, self.scales, self.opacities, colors, K, T, size[0], size[1],
                          backend=backend)
 

@@ -25,7 +25,7 @@ from pgpose.render.checks import RasterInputs
 from pgpose.render.cpu_backend import _Binning, _CompositeCPU
 from pgpose.render.outputs import assemble_outputs
 from pgpose.render.projection import ProjectedGaussians
-from pgpose.render.sh import eval_sh
+from pgpose.render.sh import view_colors
 
 
 def _kernels():
@@ -163,10 +163,7 @@ class PosedGaussians:
             rgb = self.colors.to(dtype)
         else:
             with torch.set_grad_enabled(colour_grad and torch.is_grad_enabled()):
-                cam_centre = -(R.transpose(0, 1) @ t)
-                dirs = self.means.to(dtype) - cam_centre
-                dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-                rgb = eval_sh(self.colors.to(dtype), dirs, self.sh_degree)
+                rgb = view_colors(self.colors.to(dtype), self.means.to(dtype), R, t, self.sh_degree)
         opac = self.opacities.to(dtype)
         if channels == "all":
             features = torch.cat((rgb, z[:, None], normal, distance[:, None]), dim=-1)

@@ -27,7 +27,7 @@ import torch
 from pgpose.geometry.camera import PIXEL_CENTER
 from pgpose.geometry.quaternion import quat_to_rotmat
 from pgpose.render.checks import RasterInputs
-from pgpose.render.sh import eval_sh
+from pgpose.render.sh import view_colors
 
 #: Low-pass dilation (pixels^2) added to every projected covariance.
 EPS_2D = 0.3
@@ -113,10 +113,7 @@ def project_gaussians(inp: RasterInputs) -> ProjectedGaussians:
     if inp.sh_degree is None:
         rgb = inp.colors
     else:
-        cam_centre = -(rot_cw.transpose(0, 1) @ t_cw)
-        dirs = inp.means - cam_centre
-        dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-        rgb = eval_sh(inp.colors, dirs, inp.sh_degree)
+        rgb = view_colors(inp.colors, inp.means, rot_cw, t_cw, inp.sh_degree)
     shortest = inp.scales.detach().abs().argmin(dim=1)
     normal = rot_cam.gather(2, shortest[:, None, None].expand(-1, 3, 1))[..., 0]
     normal = torch.where(((normal * p).sum(-1) > 0)[:, None], -normal, normal)

@@ -99,3 +99,15 @@ def eval_sh(coeffs: torch.Tensor, dirs: torch.Tensor, degree: int) -> torch.Tens
     basis = sh_basis(dirs, degree)
     rgb = (basis[..., None] * coeffs[:, :k]).sum(1)
     return (rgb + 0.5).clamp_min(0.0)
+
+
+def view_colors(coeffs: torch.Tensor, means: torch.Tensor, R: torch.Tensor, t: torch.Tensor, degree: int) -> torch.Tensor:
+    """RGB of Gaussians at ``means`` seen from the camera of pose ``(R, t)`` (world -> camera):
+    :func:`eval_sh` along the unit directions from the camera centre ``-R^T t`` to each mean.
+
+    Shape:
+        coeffs (N, K, 3), means (N, 3), R (3, 3), t (3,) -> (N, 3)
+    """
+    dirs = means - (-(R.transpose(0, 1) @ t))
+    dirs = dirs / dirs.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    return eval_sh(coeffs, dirs, degree)

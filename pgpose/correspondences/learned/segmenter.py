@@ -94,13 +94,8 @@ def _box_iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
 
 def _largest_component(binary: np.ndarray, prob: np.ndarray) -> tuple[np.ndarray | None, float]:
     """Mask of the connected component with the largest probability mass, and its mean probability."""
-    n, labels, _, _ = cv2.connectedComponentsWithStats(binary.astype(np.uint8), connectivity=8)
-    if n <= 1:
-        return None, 0.0
-    mass = np.bincount(labels.ravel(), weights=prob.ravel(), minlength=n)[1:]
-    k = int(np.argmax(mass)) + 1
-    comp = labels == k
-    return comp, float(prob[comp].mean())
+    comps = _components(binary, prob, 1)
+    return (comps[0][0], comps[0][2]) if comps else (None, 0.0)
 
 
 class LearnedSegmenter:
