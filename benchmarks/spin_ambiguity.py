@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import markdown_table, write_results  # noqa: E402
+from _common import markdown_table, print_table, write_results  # noqa: E402
 
 
 def frame_turns(pipe: Any, scorer: Any, frame: Any, pts: np.ndarray, diameter: float, step: float,
@@ -77,7 +77,6 @@ def main() -> None:
 
     from rich.console import Console
     from rich.progress import track
-    from rich.table import Table
 
     from pgpose.data.onepose import read_dataset
     from pgpose.eval.runner import frame_subset, model_points
@@ -121,12 +120,7 @@ def main() -> None:
                            f"{len([r for r in judged if r['refined_right'] and r['ambiguous']])}" if judged else "-"])
     header = ["object", "frames", "ambiguous frames", "wrong refined poses on ambiguous frames / all wrong",
               "right refined poses on ambiguous frames"]
-    table = Table(title=f"outline ambiguity about the spin axis (step {args.step:g} deg, IoU tolerance {args.tolerance:g})")
-    for h in header:
-        table.add_column(h)
-    for r in table_rows:
-        table.add_row(*map(str, r))
-    Console().print(table)
+    print_table(f"outline ambiguity about the spin axis (step {args.step:g} deg, IoU tolerance {args.tolerance:g})", header, table_rows)
     write_results(args.out, "spin_ambiguity", rows, markdown_table(header, table_rows))
     print(f"results in {args.out}/spin_ambiguity.{{json,csv,md}}")
 
