@@ -140,25 +140,24 @@ def main() -> None:
             continue
         mesh = trimesh.load(obj.model_path, force="mesh")
         V, F = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
-        rec = store.load(obj.name, key if store.exists(obj.name, key) else None)
-        pipes = {m: PosePipeline(rec, resolved, query_segmenter="learned" if m == "learned" else "dataset")
-                 for m in masks}
         pts = model_points(obj)
         frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), args.frames)
                   if s.frames[i].T_cam_obj is not None and s.frames[i].mask_path is not None]
-        for seq, fr in track(frames, description=f"{obj.name}: posing with {', '.join(masks)} masks", console=console):
-            image, visible = fr.image(), fr.mask()
-            whole = whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)
-            given = {"learned": None, "visible": visible, "whole": whole}
-            for m in masks:
-                res = pipes[m].estimate(image, fr.K, mask=given[m])
+        for m in masks:  # one source at a time, on its own copy of the record, in frame order as pgpose eval
+            rec = store.load(obj.name, key if store.exists(obj.name, key) else None)
+            pipe = PosePipeline(rec, resolved, query_segmenter="learned" if m == "learned" else "dataset")
+            for seq, fr in track(frames, description=f"{obj.name}: posing with the {m} masks", console=console):
+                visible = fr.mask()
+                whole = whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)
+                res = pipe.estimate(fr.image(), fr.K, mask={"learned": None, "visible": visible, "whole": whole}[m])
                 ok = {}
-                for key, T in (("refined_right", res.T_cam_obj), ("init_right", res.T_init)):
+                for name, T in (("refined_right", res.T_cam_obj), ("init_right", res.T_init)):
                     e = None if T is None else pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter,
                                                            obj.symmetric)
-                    ok[key] = bool(e is not None and e["adds_0.1d"])
+                    ok[name] = bool(e is not None and e["adds_0.1d"])
                 rows.append({"object": obj.name, "sequence": seq.name, "frame": fr.index, "mask": m,
                              "hidden": round(hidden_share(visible, whole), 4), "status": res.status, **ok})
+            del pipe, rec
     header, table_rows = summarise(rows, masks, args.occluded)
     print_table(f"ADD(S)@0.1d (%) by query mask (occluded: more than {args.occluded:.0%} of the whole hidden)", header, table_rows)
     write_results(args.out, "mask_oracle", rows, markdown_table(header, table_rows))
