@@ -143,20 +143,24 @@ def main() -> None:
         pts = model_points(obj)
         frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), args.frames)
                   if s.frames[i].T_cam_obj is not None and s.frames[i].mask_path is not None]
+        given = []  # each frame's masks, made once for all sources
+        for _, fr in frames:
+            visible = fr.mask()
+            given.append({"learned": None, "visible": visible,
+                          "whole": whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)})
         for m in masks:  # one source at a time, on its own copy of the record, in frame order as pgpose eval
             rec = store.load(obj.name, key if store.exists(obj.name, key) else None)
             pipe = PosePipeline(rec, resolved, query_segmenter="learned" if m == "learned" else "dataset")
-            for seq, fr in track(frames, description=f"{obj.name}: posing with the {m} masks", console=console):
-                visible = fr.mask()
-                whole = whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)
-                res = pipe.estimate(fr.image(), fr.K, mask={"learned": None, "visible": visible, "whole": whole}[m])
+            for (seq, fr), g in track(list(zip(frames, given, strict=True)),
+                                      description=f"{obj.name}: posing with the {m} masks", console=console):
+                res = pipe.estimate(fr.image(), fr.K, mask=g[m])
                 ok = {}
                 for name, T in (("refined_right", res.T_cam_obj), ("init_right", res.T_init)):
                     e = None if T is None else pose_errors(np.asarray(T), fr.T_cam_obj, pts, fr.K, obj.diameter,
                                                            obj.symmetric)
                     ok[name] = bool(e is not None and e["adds_0.1d"])
                 rows.append({"object": obj.name, "sequence": seq.name, "frame": fr.index, "mask": m,
-                             "hidden": round(hidden_share(visible, whole), 4), "status": res.status, **ok})
+                             "hidden": round(hidden_share(g["visible"], g["whole"]), 4), "status": res.status, **ok})
             del pipe, rec
     header, table_rows = summarise(rows, masks, args.occluded)
     print_table(f"ADD(S)@0.1d (%) by query mask (occluded: more than {args.occluded:.0%} of the whole hidden)", header, table_rows)
