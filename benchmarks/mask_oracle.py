@@ -148,8 +148,13 @@ def main() -> None:
             visible = fr.mask()
             given.append({"learned": None, "visible": visible,
                           "whole": whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)})
+        if not store.exists(obj.name, key):  # another variant's record would answer for another config
+            known = ", ".join(store.keys(obj.name)) or "none"
+            raise SystemExit(f"{obj.name}: no record of the full variant with the {args.profile} profile (key {key}) "
+                             f"in {args.store}; its records: {known}. Build it with: pgpose build --data "
+                             f"{obj.path} --profile {args.profile} --store {args.store}")
         for m in masks:  # one source at a time, on its own copy of the record, in frame order as pgpose eval
-            rec = store.load(obj.name, key if store.exists(obj.name, key) else None)
+            rec = store.load(obj.name, key)
             pipe = PosePipeline(rec, resolved, query_segmenter="learned" if m == "learned" else "dataset")
             for (seq, fr), g in track(list(zip(frames, given, strict=True)),
                                       description=f"{obj.name}: posing with the {m} masks", console=console):

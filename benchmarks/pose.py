@@ -58,7 +58,8 @@ def main() -> None:
     ap.add_argument("--profile", default="quick", help="build profile: quick or default")
     ap.add_argument("--data", type=Path, default=None, help="existing synthetic dataset root (skips generation)")
     ap.add_argument("--store", type=Path, default=None,
-                    help="record store (default: a temporary folder); an object's newest record there is reused")
+                    help="record store (default: a temporary folder); the full variant's record of --profile and --seed "
+                         "is reused where it is there, else built into it")
     ap.add_argument("--features", default="sift", help="classical correspondence source of pnp")
     ap.add_argument("--perturb-deg", type=float, default=15.0, help="rotation of the perturbed-GT refiner test")
     ap.add_argument("--perturb-cm", type=float, default=1.5, help="translation of the perturbed-GT refiner test")
@@ -97,10 +98,8 @@ def main() -> None:
     for folder in find_objects(data)[: args.objects]:
         obj = read_object(folder)
         t0 = time.perf_counter()
-        if args.store is not None and store.keys(obj.name):
-            rec = store.load(obj.name)  # reuse the newest record of a given store
-        else:
-            rec = build_object(obj, "full", store=store, seed=args.seed, profile=args.profile)
+        # the full variant's record for this profile and seed: reused where the store has it, else built
+        rec = build_object(obj, "full", store=store, seed=args.seed, profile=args.profile)
         console.print(f"{obj.name}: record {rec.path} ({time.perf_counter() - t0:.0f} s)")
         pts = model_points(obj, rec)
         center = np.asarray(rec.meta.box3d).mean(0)
