@@ -48,6 +48,21 @@ def test_crop_and_full_frame_give_the_same_pose(toy_record, frame) -> None:
     assert x0 <= bb[0] and y0 <= bb[1] and x1 >= bb[2] and y1 >= bb[3]
 
 
+def test_an_estimate_does_not_depend_on_the_ones_before(toy_record, frame) -> None:
+    """The same image gives the same pose to the bit, whatever the pipeline (or another one on the
+    same record) estimated before it."""
+    img, mask, K, _ = frame
+    T_other = load_templates(toy_record).T_cam_obj[3].copy()
+    T_other[:3, 3] += [0.0, 0.0, 0.1]
+    other, other_mask = render_view(toy_record.gaussians, K, T_other, 480, 360)
+    alone = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST).estimate(img, K, mask)
+    pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
+    PosePipeline(toy_record, "no-refiner", query_segmenter="dataset").estimate(other, K, other_mask)
+    pipe.estimate(other, K, other_mask)
+    after = pipe.estimate(img, K, mask)
+    assert np.array_equal(alone.T_init, after.T_init) and np.array_equal(alone.T_cam_obj, after.T_cam_obj)
+
+
 def test_full_variant_reports_fallback_and_refiner(toy_record, frame) -> None:
     img, mask, K, _ = frame
     pipe = PosePipeline(toy_record, "full", query_segmenter="dataset", overrides=FAST)
