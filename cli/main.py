@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "pgpose.cli.synth",
     "pgpose.cli.check",
     "pgpose.cli.build",
+    "pgpose.cli.records",
     "pgpose.cli.render",
     "pgpose.cli.demo",
     "pgpose.cli.pose",

@@ -102,10 +102,10 @@ def principal_point_note(K: np.ndarray, width: int, height: int) -> str | None:
 def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]:
     """The record of ``name`` for ``variant`` and a sentence saying which one was used.
 
-    Without a variant the newest record. With one, the record built for that variant with the
-    ``default`` or ``quick`` profile, else the newest with the same representation (its other
+    The record built for the variant (``full`` when None) with the ``default`` or ``quick``
+    profile; else, for a named variant, the newest with the same representation (its other
     components are the variant's; a record holds the representation and what the build trained
-    for it).
+    for it), and without one the newest record (another variant's, or one built with ``--set``).
 
     Raises:
         RecordError: the object has no record (the known objects are listed), or none with the
@@ -115,20 +115,20 @@ def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]
     from pgpose.record.record import read_meta
     from pgpose.variants import resolve
 
-    if variant is None:
-        rec = store.load(name)
-        return rec, f"using the newest record of {name!r}: {rec.path}"
     keys = store.keys(name)
     if not keys:
         return store.load(name), ""  # raises with the list of known objects
     for profile in ("default", "quick"):
         try:
-            key = record_key(*apply_profile(variant, profile))
+            key = record_key(*apply_profile(variant or "full", profile))
         except PgposeError:
             continue
         if key in keys:
             rec = store.load(name, key)
-            return rec, f"using the {profile}-profile record of variant {variant!r}: {rec.path}"
+            return rec, f"using the {profile}-profile record of variant {variant or 'full'!r}: {rec.path}"
+    if variant is None:
+        rec = store.load(name)
+        return rec, f"no record built for variant 'full'; using the newest record of {name!r}: {rec.path}"
     rep = resolve(variant).components["representation"]
     metas = {}
     for k in keys:

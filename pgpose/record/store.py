@@ -69,6 +69,12 @@ class RecordInfo:
         created: ISO creation time ('' when unreadable).
         variant: the variant's name ('' when unreadable).
         error: why meta.json could not be read, or None.
+        overrides: the ``--set`` overrides of the variant the record was built for.
+        profile: the build profile (``quick`` / ``default``; '' when not recorded).
+        seed: the build seed (None when unreadable).
+        source: the data the record was built from.
+        reference_frames: how many reference frames it was built from (0 when not recorded).
+        size_bytes: the record folder's size on disk (its ``cache/`` included).
     """
 
     object_name: str
@@ -77,6 +83,43 @@ class RecordInfo:
     created: str = ""
     variant: str = ""
     error: str | None = None
+    overrides: list[str] = dataclasses.field(default_factory=list)
+    profile: str = ""
+    seed: int | None = None
+    source: str = ""
+    reference_frames: int = 0
+    size_bytes: int = 0
+
+
+@dataclass
+class InterruptedBuild:
+    """A build that saved checkpoints and has not committed its record (see :meth:`RecordStore.interrupted`).
+
+    Attributes:
+        object_name: the object.
+        key: the representation key the record will have.
+        path: the checkpoint folder.
+        stages: the names of the saved checkpoints (``pgpose build`` run again resumes from them).
+        modified: ISO time of the newest checkpoint.
+        size_bytes: the checkpoints' size on disk.
+    """
+
+    object_name: str
+    key: str
+    path: Path
+    stages: list[str]
+    modified: str
+    size_bytes: int
+
+
+def folder_size(path: Path) -> int:
+    """Bytes of the regular files under ``path`` (0 when it does not exist)."""
+    total = 0
+    for f in path.rglob("*"):
+        with contextlib.suppress(OSError):
+            if f.is_file() and not f.is_symlink():
+                total += f.stat().st_size
+    return total
 
 
 class Checkpoints:
@@ -173,11 +216,38 @@ class RecordStore:
         for obj in self.objects():
             for key in self.keys(obj):
                 path = self.root / obj / key
+                size = folder_size(path)
                 try:
                     meta = read_meta(path)
-                    out.append(RecordInfo(obj, key, path, meta.created, str(meta.variant.get("name", ""))))
                 except RecordError as e:
-                    out.append(RecordInfo(obj, key, path, error=str(e)))
+                    out.append(RecordInfo(obj, key, path, error=str(e), size_bytes=size))
+                    continue
+                info = meta.info if isinstance(meta.info, dict) else {}
+                out.append(RecordInfo(obj, key, path, meta.created, str(meta.variant.get("name", "")),
+                                      overrides=[str(o) for o in meta.variant.get("overrides", [])],
+                                      profile=str(info.get("profile", "")), seed=meta.seed, source=meta.source,
+                                      reference_frames=int(info.get("reference_frames", 0) or 0), size_bytes=size))
+        return out
+
+    def interrupted(self) -> list[InterruptedBuild]:
+        """Builds that left checkpoints and no committed record, sorted by object and key."""
+        import datetime
+
+        out = []
+        if not self.root.is_dir():
+            return out
+        for folder in sorted(p for p in self.root.iterdir() if p.is_dir() and _SAFE.match(p.name)):
+            ck_root = folder / CHECKPOINTS
+            if not ck_root.is_dir():
+                continue
+            for ck in sorted(p for p in ck_root.iterdir() if p.is_dir() and _SAFE.match(p.name)):
+                files = [f for f in ck.glob("*.pt") if not is_temporary(f)]
+                if not files or (folder / ck.name / "meta.json").is_file():
+                    continue
+                newest = max(f.stat().st_mtime for f in files)
+                out.append(InterruptedBuild(folder.name, ck.name, ck, sorted(f.stem for f in files),
+                                            datetime.datetime.fromtimestamp(newest, datetime.timezone.utc).isoformat(),
+                                            folder_size(ck)))
         return out
 
     def load(self, object_name: str, key: str | None = None, verify: bool = True) -> ObjectRecord:
@@ -242,6 +312,39 @@ class RecordStore:
         """Delete a record and its checkpoints (no error when absent)."""
         shutil.rmtree(self.path_for(object_name, key), ignore_errors=True)
         self._drop_checkpoints(object_name, key)
+
+    def delete(self, object_name: str, key: str | None = None) -> list[str]:
+        """Delete the record ``key`` of ``object_name`` (every one when None) and its checkpoints.
+
+        Each record is deleted under its build lock, so a build running into it is not cut off:
+        that is an error instead. An object left with no record and no interrupted build has its
+        folder removed too.
+
+        Returns:
+            the keys deleted (records and interrupted builds).
+
+        Raises:
+            RecordError: unknown object or key (the known ones are listed), or a build of the
+                record is running.
+        """
+        pending = [b.key for b in self.interrupted() if b.object_name == object_name]
+        keys = self.keys(object_name)
+        if not keys and not pending:
+            raise RecordError(self.root, f"no record of {object_name!r} here; objects: "
+                                         f"{', '.join(self.objects()) or 'none'}")
+        if key is not None and key not in keys and key not in pending:
+            raise RecordError(self.root / object_name, f"no record {key!r} of {object_name!r}; its records: "
+                                                       f"{', '.join(sorted({*keys, *pending}))}")
+        chosen = [key] if key is not None else sorted({*keys, *pending})
+        for k in chosen:
+            with self.build_lock(object_name, k):
+                self.remove(object_name, k)
+        folder = self.root / object_name
+        if not self.keys(object_name) and not any(b.object_name == object_name for b in self.interrupted()):
+            ck = folder / CHECKPOINTS
+            if not ck.is_dir() or not any(p for p in ck.iterdir() if not p.name.endswith(".lock")):
+                shutil.rmtree(folder, ignore_errors=True)
+        return chosen
 
     def _drop_checkpoints(self, object_name: str, key: str) -> None:
         """Remove the checkpoints of ``key``, and the object's checkpoint folder once it is empty."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -173,6 +174,22 @@ def test_variant_picks_a_record(setup, capsys, tmp_path) -> None:
                                   "--variant", "no-refiner", "--intrinsics", str(setup["root"] / "K.txt"),
                                   "--mask-dir", str(setup["masks"]), *FAST])
     assert rc == 0 and "no record built for variant 'no-refiner'; using the newest 'pgs' record" in err
+
+
+def test_without_a_variant_the_full_record_before_a_newer_one(setup, capsys, tmp_path) -> None:
+    from pgpose.build import apply_profile, record_key
+
+    store = tmp_path / "store"
+    full_key = record_key(*apply_profile("full", "quick"))
+    shutil.copytree(Path(setup["store"]) / "toybox" / "toy-1", store / "toybox" / full_key)
+    shutil.copytree(Path(setup["store"]) / "toybox" / "toy-1", store / "toybox" / "toy-2")
+    meta_path = store / "toybox" / "toy-2" / "meta.json"  # an ablation row built after it
+    meta_path.write_text(json.dumps({**json.loads(meta_path.read_text()), "created": "2999-01-01T00:00:00+00:00"}))
+    rc, rows, err = _run(capsys, [str(setup["imgs"] / "0.png"), "--object", "toybox", "--store", str(store), "--json",
+                                  "--intrinsics", str(setup["root"] / "K.txt"), "--mask-dir", str(setup["masks"]),
+                                  *FAST])
+    err = err.replace("\n", "")  # the console wraps long paths
+    assert rc == 0 and f"using the quick-profile record of variant 'full': {store / 'toybox' / full_key}" in err
 
 
 def _onepose_sequence(setup, root) -> tuple:

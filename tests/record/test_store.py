@@ -117,3 +117,30 @@ def test_a_second_build_of_the_same_record_is_refused_while_the_first_runs(tmp_p
     t0 = time.monotonic()
     with store.build_lock("cube", "aaa111"):  # the holder died: the lock went with it
         assert time.monotonic() - t0 < 5
+
+
+def test_list_interrupted_and_delete(tmp_path):
+    store = RecordStore(tmp_path)
+    m = RecordMeta("x", {"name": "no-coplanarity", "overrides": ["representation.coplanarity_weight=0"]}, 1,
+                   "/data/cube", None, None, 0.1, info={"profile": "quick", "reference_frames": 40})
+    store.write("cube", "aaa111", m, gauss())
+    store.write("cube", "bbb222", meta(), gauss())
+    store.write("cat", "aaa111", meta(), gauss())
+    store.checkpoint_dir("cube", "ccc333").save_checkpoint("fit", {"step": 3})  # a build cut off
+    info = {(r.object_name, r.key): r for r in store.list()}
+    r = info["cube", "aaa111"]
+    assert (r.variant, r.overrides, r.profile, r.seed, r.source, r.reference_frames) == (
+        "no-coplanarity", ["representation.coplanarity_weight=0"], "quick", 1, "/data/cube", 40)
+    assert r.size_bytes > 0 and r.error is None
+    [b] = store.interrupted()
+    assert (b.object_name, b.key, b.stages) == ("cube", "ccc333", ["fit"]) and b.size_bytes > 0
+    with store.build_lock("cube", "aaa111"), pytest.raises(RecordError, match="another build"):
+        store.delete("cube", "aaa111")  # a build running into it is not cut off
+    assert store.delete("cube", "aaa111") == ["aaa111"]
+    assert store.keys("cube") == ["bbb222"]
+    with pytest.raises(RecordError, match="its records: bbb222, ccc333"):
+        store.delete("cube", "zzz999")
+    with pytest.raises(RecordError, match="objects: cat, cube"):
+        store.delete("dog")
+    assert store.delete("cube") == ["bbb222", "ccc333"]  # the interrupted build too
+    assert not (tmp_path / "cube").exists() and store.objects() == ["cat"] and store.interrupted() == []
