@@ -56,3 +56,31 @@ def print_table(title: str, header: list[str], rows: list[list[Any]]) -> None:
     for r in rows:
         table.add_row(*map(str, r))
     Console().print(table)
+
+
+def full_record_key(profile: str, overrides: list[str], seed: int = 0) -> str:
+    """The store key of the ``full`` variant's record built with ``profile``, ``overrides`` and ``seed``."""
+    from pgpose.build import apply_profile, record_key
+
+    return record_key(*apply_profile("full", profile, list(overrides)), seed)
+
+
+def full_records(store: Any, objects: list[Any], profile: str, overrides: list[str], seed: int = 0) -> str:
+    """The store key of the ``full`` variant's record for ``profile``, ``overrides`` and ``seed``,
+    checked present for every object before any work is done.
+
+    Another key's record (an ablation row, another profile) would answer for another
+    configuration, so none is taken in its place.
+
+    Raises:
+        SystemExit: an object lacks the record; the message lists the object's records and the
+            ``pgpose build`` command that makes the missing one.
+    """
+    key = full_record_key(profile, overrides, seed)
+    for obj in objects:
+        if not store.exists(obj.name, key):
+            sets = "".join(f" --set {o}" for o in overrides) + (f" --seed {seed}" if seed else "")
+            raise SystemExit(f"{obj.name}: no record of the full variant with the {profile} profile (key {key}) in "
+                             f"{store.root}; its records: {', '.join(store.keys(obj.name)) or 'none'}. Build it with: "
+                             f"pgpose build --data {obj.path} --profile {profile} --store {store.root}{sets}")
+    return key

@@ -24,12 +24,16 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import full_record_key  # noqa: E402
 
 
 def solve_pnp(pts2d: np.ndarray, pts3d: np.ndarray, K: np.ndarray, thresh: float) -> tuple[np.ndarray | None, int]:
@@ -177,8 +181,13 @@ def main() -> None:
     for path in find_objects(args.data):
         obj = read_object(path)
         existing = store.keys(obj.name) if obj.name in store.objects() else []
-        if (args.retrain or args.weights) and existing:
-            record = store.load(obj.name, existing[0])
+        # retraining needs only the Gaussians: the full record built without the corrnet overrides,
+        # else any planar one (never a vanilla record of an ablation row)
+        base = full_record_key(args.profile, [o for o in args.set if not o.startswith("corrnet.")], args.seed)
+        usable = [base] if base in existing else [k for k in existing if k.startswith("pgs-")]
+        if (args.retrain or args.weights) and usable:
+            record = store.load(obj.name, usable[0])
+            print(f"[{obj.name}] network trained on the Gaussians of record {usable[0]}", flush=True)
         else:
             t0 = time.perf_counter()
             record = build_object(obj, "full", store=store, seed=args.seed, profile=args.profile, overrides=args.set)

@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import markdown_table, print_table, write_results  # noqa: E402
+from _common import full_records, markdown_table, print_table, write_results  # noqa: E402
 
 #: Mask sources the benchmark compares.
 MASKS = ("learned", "visible", "whole")
@@ -122,7 +122,7 @@ def main() -> None:
     from rich.console import Console
     from rich.progress import track
 
-    from pgpose.build import apply_profile, record_key
+    from pgpose.build import apply_profile
     from pgpose.data.onepose import read_dataset
     from pgpose.eval.metrics import pose_errors
     from pgpose.eval.runner import frame_subset, model_points
@@ -131,13 +131,16 @@ def main() -> None:
 
     console = Console(stderr=True)
     store = RecordStore(args.store)
-    resolved, stage_cfgs = apply_profile("full", args.profile, args.overrides)
-    key = record_key(resolved, stage_cfgs)
-    rows: list[dict[str, Any]] = []
+    resolved, _ = apply_profile("full", args.profile, args.overrides)
+    objects = []
     for obj in read_dataset(args.data):
         if obj.model_path is None or not obj.model_path.is_file():
             console.print(f"{obj.name}: no model mesh, skipped (the whole silhouette needs it)")
             continue
+        objects.append(obj)
+    key = full_records(store, objects, args.profile, args.overrides)
+    rows: list[dict[str, Any]] = []
+    for obj in objects:
         mesh = trimesh.load(obj.model_path, force="mesh")
         V, F = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
         pts = model_points(obj)
@@ -148,11 +151,6 @@ def main() -> None:
             visible = fr.mask()
             given.append({"learned": None, "visible": visible,
                           "whole": whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)})
-        if not store.exists(obj.name, key):  # another variant's record would answer for another config
-            known = ", ".join(store.keys(obj.name)) or "none"
-            raise SystemExit(f"{obj.name}: no record of the full variant with the {args.profile} profile (key {key}) "
-                             f"in {args.store}; its records: {known}. Build it with: pgpose build --data "
-                             f"{obj.path} --profile {args.profile} --store {args.store}")
         for m in masks:  # one source at a time, on its own copy of the record, in frame order as pgpose eval
             rec = store.load(obj.name, key)
             pipe = PosePipeline(rec, resolved, query_segmenter="learned" if m == "learned" else "dataset")

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import markdown_table, print_table, write_results  # noqa: E402
+from _common import full_records, markdown_table, print_table, write_results  # noqa: E402
 
 
 def frame_turns(pipe: Any, scorer: Any, frame: Any, pts: np.ndarray, diameter: float, step: float,
@@ -72,6 +72,9 @@ def main() -> None:
     ap.add_argument("--step", type=float, default=5.0, help="turn step in degrees")
     ap.add_argument("--tolerance", type=float, default=0.005, help="IoU within which two turns fit alike")
     ap.add_argument("--frames", type=int, default=0, help="at most this many frames per test sequence (0: all)")
+    ap.add_argument("--profile", default="default", help="profile the records were built with (quick or default)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], help="KEY=VAL override the records were "
+                                                                                 "built with (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("bench-out/spin_ambiguity"))
     args = ap.parse_args()
 
@@ -91,11 +94,16 @@ def main() -> None:
             r = json.loads(line)
             if r.get("refined") is not None:
                 refined[(r["object"], r["sequence"], int(r["frame"]))] = bool(r["refined"]["adds_0.1d"])
+    from pgpose.build import apply_profile
+
+    resolved, _ = apply_profile("full", args.profile, args.overrides)
+    objects = list(read_dataset(args.data))
+    key = full_records(store, objects, args.profile, args.overrides)
     rows: list[dict[str, Any]] = []
     table_rows = []
-    for obj in read_dataset(args.data):
-        rec = store.load(obj.name)
-        pipe = PosePipeline(rec, "full", query_segmenter="dataset")
+    for obj in objects:
+        rec = store.load(obj.name, key)
+        pipe = PosePipeline(rec, resolved, query_segmenter="dataset")
         if pipe.spin is None:
             Console(stderr=True).print(f"{obj.name}: no spin axis, skipped")
             continue

@@ -131,7 +131,8 @@ def is_temporary(path: str | Path) -> bool:
     return name.startswith(".") and (_TMP_TAG in name or _OLD_TAG in name)
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this pid runs on this host."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -162,7 +163,7 @@ def clean_stale(folder: str | Path, max_age_s: float = 24 * 3600.0) -> list[Path
             continue
         tag = _TMP_TAG if _TMP_TAG in entry.name else _OLD_TAG
         pid_text = entry.name.rsplit(tag, 1)[1].split("-", 1)[0]
-        dead = pid_text.isdigit() and not _pid_alive(int(pid_text))
+        dead = pid_text.isdigit() and not pid_alive(int(pid_text))
         try:
             old = now - entry.lstat().st_mtime > max_age_s
         except OSError:

@@ -269,7 +269,7 @@ def read_meta(path: str | Path) -> RecordMeta:
     """Read and validate ``meta.json`` of the record folder ``path`` (no checksum check).
 
     Raises:
-        RecordError: missing folder or meta.json, invalid JSON, newer format, missing fields.
+        RecordError: missing folder or meta.json, unreadable or invalid JSON, newer format, missing fields.
     """
     path = Path(path)
     if not path.is_dir():
@@ -281,6 +281,8 @@ def read_meta(path: str | Path) -> RecordMeta:
         data = json.loads(meta_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise RecordError(meta_path, f"not valid JSON ({e})") from None
+    except OSError as e:
+        raise RecordError(meta_path, f"cannot be read ({e.strerror or e})") from None
     return RecordMeta.from_dict(data, meta_path)
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from pgpose.errors import NewerFormatError, RecordError
-from pgpose.record.atomic import atomic_write_bytes, clean_stale, is_temporary
+from pgpose.record.atomic import atomic_write_bytes, clean_stale, is_temporary, pid_alive
 from pgpose.record.record import ObjectRecord, RecordMeta, load_record, read_meta, write_record
 from pgpose.representations.gaussians import GaussianModel
 from pgpose.representations.planes import PlaneSet
@@ -92,8 +92,8 @@ class RecordInfo:
 
 
 @dataclass
-class InterruptedBuild:
-    """A build that saved checkpoints and has not committed its record (see :meth:`RecordStore.interrupted`).
+class UnfinishedBuild:
+    """A build that saved checkpoints and has not committed its record (see :meth:`RecordStore.unfinished`).
 
     Attributes:
         object_name: the object.
@@ -102,6 +102,8 @@ class InterruptedBuild:
         stages: the names of the saved checkpoints (``pgpose build`` run again resumes from them).
         modified: ISO time of the newest checkpoint.
         size_bytes: the checkpoints' size on disk.
+        running_pid: the pid of the process building it now (-1 when unknown), or None when
+            the build was interrupted and nothing runs it.
     """
 
     object_name: str
@@ -110,6 +112,7 @@ class InterruptedBuild:
     stages: list[str]
     modified: str
     size_bytes: int
+    running_pid: int | None = None
 
 
 def folder_size(path: Path) -> int:
@@ -211,28 +214,44 @@ class RecordStore:
         return sorted(p.name for p in folder.iterdir() if _SAFE.match(p.name) and (p / "meta.json").is_file())
 
     def list(self) -> list[RecordInfo]:
-        """Every committed record, sorted by object and key; unreadable metas carry an error."""
+        """Every committed record, sorted by object and key; unreadable metas carry an error.
+
+        Raises:
+            RecordError: the store root is a file.
+        """
+        self._require_folder()
         out = []
         for obj in self.objects():
             for key in self.keys(obj):
-                path = self.root / obj / key
-                size = folder_size(path)
-                try:
-                    meta = read_meta(path)
-                except RecordError as e:
-                    out.append(RecordInfo(obj, key, path, error=str(e), size_bytes=size))
-                    continue
-                info = meta.info if isinstance(meta.info, dict) else {}
-                out.append(RecordInfo(obj, key, path, meta.created, str(meta.variant.get("name", "")),
-                                      overrides=[str(o) for o in meta.variant.get("overrides", [])],
-                                      profile=str(info.get("profile", "")), seed=meta.seed, source=meta.source,
-                                      reference_frames=int(info.get("reference_frames", 0) or 0), size_bytes=size))
+                out.append(self._info(obj, key))
         return out
 
-    def interrupted(self) -> list[InterruptedBuild]:
-        """Builds that left checkpoints and no committed record, sorted by object and key."""
+    def _info(self, obj: str, key: str) -> RecordInfo:
+        path = self.root / obj / key
+        size = folder_size(path)
+        try:
+            meta = read_meta(path)
+            info = meta.info if isinstance(meta.info, dict) else {}
+            overrides = meta.variant.get("overrides") or []
+            return RecordInfo(obj, key, path, meta.created, str(meta.variant.get("name", "")),
+                              overrides=[str(o) for o in overrides], profile=str(info.get("profile", "")),
+                              seed=meta.seed, source=meta.source,
+                              reference_frames=int(info.get("reference_frames", 0) or 0), size_bytes=size)
+        except RecordError as e:
+            return RecordInfo(obj, key, path, error=str(e), size_bytes=size)
+        except (TypeError, ValueError, AttributeError) as e:  # a field of an unexpected type
+            return RecordInfo(obj, key, path, error=f"{path / 'meta.json'}: unexpected content ({e})", size_bytes=size)
+
+    def unfinished(self) -> list[UnfinishedBuild]:
+        """Builds that left checkpoints and no committed record, sorted by object and key; each
+        says whether a process is building it now (``running_pid``) or it was interrupted.
+
+        Raises:
+            RecordError: the store root is a file.
+        """
         import datetime
 
+        self._require_folder()
         out = []
         if not self.root.is_dir():
             return out
@@ -241,14 +260,25 @@ class RecordStore:
             if not ck_root.is_dir():
                 continue
             for ck in sorted(p for p in ck_root.iterdir() if p.is_dir() and _SAFE.match(p.name)):
-                files = [f for f in ck.glob("*.pt") if not is_temporary(f)]
-                if not files or (folder / ck.name / "meta.json").is_file():
+                times = []
+                stages = []
+                for f in ck.glob("*.pt"):
+                    with contextlib.suppress(OSError):  # a build committing meanwhile drops its files
+                        if not is_temporary(f):
+                            times.append(f.stat().st_mtime)
+                            stages.append(f.stem)
+                if not stages or (folder / ck.name / "meta.json").is_file():
                     continue
-                newest = max(f.stat().st_mtime for f in files)
-                out.append(InterruptedBuild(folder.name, ck.name, ck, sorted(f.stem for f in files),
-                                            datetime.datetime.fromtimestamp(newest, datetime.timezone.utc).isoformat(),
-                                            folder_size(ck)))
+                out.append(UnfinishedBuild(folder.name, ck.name, ck, sorted(stages),
+                                           datetime.datetime.fromtimestamp(max(times), datetime.timezone.utc).isoformat(),
+                                           folder_size(ck), self.build_holder(folder.name, ck.name)))
         return out
+
+    def _require_folder(self) -> None:
+        """Raises RecordError where the store root exists and is not a folder."""
+        if self.root.exists() and not self.root.is_dir():
+            raise RecordError(self.root, "the record store is a file, not a folder; pass --store DIR "
+                                         f"(or set {ENV_VAR}) to the folder records are built into")
 
     def load(self, object_name: str, key: str | None = None, verify: bool = True) -> ObjectRecord:
         """Open a record; with ``key=None`` the most recently created record of the object.
@@ -316,34 +346,34 @@ class RecordStore:
     def delete(self, object_name: str, key: str | None = None) -> list[str]:
         """Delete the record ``key`` of ``object_name`` (every one when None) and its checkpoints.
 
-        Each record is deleted under its build lock, so a build running into it is not cut off:
-        that is an error instead. An object left with no record and no interrupted build has its
-        folder removed too.
+        The build lock of every record to delete is taken first, so nothing is deleted while a
+        build runs into one of them (that is an error, and nothing is removed). The object's
+        folder stays (with its lock files): a build of another key may be starting in it.
 
         Returns:
-            the keys deleted (records and interrupted builds).
+            the keys deleted (records and unfinished builds).
 
         Raises:
-            RecordError: unknown object or key (the known ones are listed), or a build of the
-                record is running.
+            RecordError: the store root is a file, an unknown object or key (the known ones are
+                listed), or a build of one of the records is running.
         """
-        pending = [b.key for b in self.interrupted() if b.object_name == object_name]
+        self._require_folder()
+        unfinished = self.unfinished()
+        pending = [b.key for b in unfinished if b.object_name == object_name]
         keys = self.keys(object_name)
         if not keys and not pending:
-            raise RecordError(self.root, f"no record of {object_name!r} here; objects: "
-                                         f"{', '.join(self.objects()) or 'none'}")
+            known = sorted({*self.objects(), *(b.object_name for b in unfinished)})
+            raise RecordError(self.root, f"no record of {object_name!r} here; objects: {', '.join(known) or 'none'}")
         if key is not None and key not in keys and key not in pending:
             raise RecordError(self.root / object_name, f"no record {key!r} of {object_name!r}; its records: "
                                                        f"{', '.join(sorted({*keys, *pending}))}")
         chosen = [key] if key is not None else sorted({*keys, *pending})
-        for k in chosen:
-            with self.build_lock(object_name, k):
+        hint = "nothing was removed; wait for it to finish (or stop it), then remove again"
+        with contextlib.ExitStack() as locks:
+            for k in chosen:
+                locks.enter_context(self.build_lock(object_name, k, hint=hint))
+            for k in chosen:
                 self.remove(object_name, k)
-        folder = self.root / object_name
-        if not self.keys(object_name) and not any(b.object_name == object_name for b in self.interrupted()):
-            ck = folder / CHECKPOINTS
-            if not ck.is_dir() or not any(p for p in ck.iterdir() if not p.name.endswith(".lock")):
-                shutil.rmtree(folder, ignore_errors=True)
         return chosen
 
     def _drop_checkpoints(self, object_name: str, key: str) -> None:
@@ -355,13 +385,31 @@ class RecordStore:
         except OSError:
             pass
 
+    def build_holder(self, object_name: str, key: str) -> int | None:
+        """The pid of the live process building ``key`` now, or None.
+
+        Read from the lock file, which holds the pid while the lock is held and is emptied when
+        it is released; a pid left by a killed build is not a live process. The lock itself is
+        not probed: a probe could make a build that starts at that moment fail as if another ran.
+        """
+        try:
+            text = (self.root / object_name / CHECKPOINTS / f".{key}.lock").read_text().strip()
+        except OSError:
+            return None
+        return int(text) if text.isdigit() and pid_alive(int(text)) else None
+
     @contextlib.contextmanager
-    def build_lock(self, object_name: str, key: str) -> Iterator[None]:
+    def build_lock(self, object_name: str, key: str,
+                   hint: str = "wait for it to finish, or build into another --store") -> Iterator[None]:
         """Hold the build of ``object_name`` under ``key`` for this process.
 
         A second build of the same record (another terminal, a parallel job) would share its
         checkpoints and race its commit; it fails at once with the holder's pid instead. The lock
         (``fcntl.flock`` on a file beside the checkpoints) ends with the process, however it ends.
+
+        Args:
+            object_name, key: the record.
+            hint: what the error tells the user to do when another process holds the lock.
 
         Raises:
             RecordError: another process holds the lock.
@@ -381,7 +429,7 @@ class RecordStore:
                 f.seek(0)
                 holder = f.read().strip() or "?"
                 raise RecordError(self.path_for(object_name, key), f"another build of this record is running "
-                                  f"(pid {holder}); wait for it to finish, or build into another --store") from None
+                                  f"(pid {holder}); {hint}") from None
             f.seek(0)
             f.truncate()
             f.write(str(os.getpid()))
@@ -389,6 +437,9 @@ class RecordStore:
             try:
                 yield
             finally:
+                f.seek(0)
+                f.truncate()  # no pid: nothing holds it (see build_holder)
+                f.flush()
                 fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
     def checkpoint_dir(self, object_name: str, key: str) -> Checkpoints:

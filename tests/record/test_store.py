@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -111,15 +112,17 @@ def test_a_second_build_of_the_same_record_is_refused_while_the_first_runs(tmp_p
                 pass
         with store.build_lock("cube", "bbb222"):  # another record: free
             pass
+        assert store.build_holder("cube", "aaa111") == holder.pid and store.build_holder("cube", "bbb222") is None
     finally:
         holder.kill()
         holder.wait()
+    assert store.build_holder("cube", "aaa111") is None  # its pid is left in the file, and is no process
     t0 = time.monotonic()
     with store.build_lock("cube", "aaa111"):  # the holder died: the lock went with it
         assert time.monotonic() - t0 < 5
 
 
-def test_list_interrupted_and_delete(tmp_path):
+def test_list_unfinished_and_delete(tmp_path):
     store = RecordStore(tmp_path)
     m = RecordMeta("x", {"name": "no-coplanarity", "overrides": ["representation.coplanarity_weight=0"]}, 1,
                    "/data/cube", None, None, 0.1, info={"profile": "quick", "reference_frames": 40})
@@ -132,10 +135,13 @@ def test_list_interrupted_and_delete(tmp_path):
     assert (r.variant, r.overrides, r.profile, r.seed, r.source, r.reference_frames) == (
         "no-coplanarity", ["representation.coplanarity_weight=0"], "quick", 1, "/data/cube", 40)
     assert r.size_bytes > 0 and r.error is None
-    [b] = store.interrupted()
-    assert (b.object_name, b.key, b.stages) == ("cube", "ccc333", ["fit"]) and b.size_bytes > 0
-    with store.build_lock("cube", "aaa111"), pytest.raises(RecordError, match="another build"):
-        store.delete("cube", "aaa111")  # a build running into it is not cut off
+    [b] = store.unfinished()
+    assert (b.object_name, b.key, b.stages, b.running_pid) == ("cube", "ccc333", ["fit"], None) and b.size_bytes > 0
+    with store.build_lock("cube", "ccc333"):  # the same build, running again
+        assert store.unfinished()[0].running_pid == os.getpid()
+    with store.build_lock("cube", "bbb222"), pytest.raises(RecordError, match="nothing was removed"):
+        store.delete("cube")  # a build running into one of them: none is deleted
+    assert store.keys("cube") == ["aaa111", "bbb222"] and len(store.unfinished()) == 1
     assert store.delete("cube", "aaa111") == ["aaa111"]
     assert store.keys("cube") == ["bbb222"]
     with pytest.raises(RecordError, match="its records: bbb222, ccc333"):
@@ -143,4 +149,22 @@ def test_list_interrupted_and_delete(tmp_path):
     with pytest.raises(RecordError, match="objects: cat, cube"):
         store.delete("dog")
     assert store.delete("cube") == ["bbb222", "ccc333"]  # the interrupted build too
-    assert not (tmp_path / "cube").exists() and store.objects() == ["cat"] and store.interrupted() == []
+    assert store.objects() == ["cat"] and store.unfinished() == []
+
+
+def test_odd_metas_and_a_store_that_is_a_file(tmp_path):
+    import json
+
+    store = RecordStore(tmp_path / "store")
+    store.write("cube", "aaa111", meta(), gauss())
+    store.write("cube", "bbb222", meta(), gauss())
+    m = store.path_for("cube", "bbb222") / "meta.json"
+    m.write_text(json.dumps({**json.loads(m.read_text()), "variant": {"name": "full", "overrides": None},
+                             "info": {"reference_frames": "many"}}))
+    info = {r.key: r for r in store.list()}
+    assert info["aaa111"].error is None and "unexpected content" in info["bbb222"].error
+    (tmp_path / "file").write_text("")
+    with pytest.raises(RecordError, match="is a file, not a folder"):
+        RecordStore(tmp_path / "file").list()
+    with pytest.raises(RecordError, match="is a file, not a folder"):
+        RecordStore(tmp_path / "file").delete("cube")
