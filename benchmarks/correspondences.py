@@ -279,7 +279,7 @@ def main() -> None:
                 uvw = (obj.box3d @ f.T_cam_obj[:3, :3].T + f.T_cam_obj[:3, 3]) @ seq.full_K.T
                 uv = uvw[:, :2] / uvw[:, 2:]
                 gt = (*uv.min(0), *uv.max(0))
-                box, _ = seg.localize(full)
+                box, _ = seg.localize(full, seq.full_K)
                 loc.append(bbox_iou(box, gt) >= 0.5)
         row = {"object": obj.name, "symmetric": obj.symmetric, "train_s": stats["seconds"], "mask_iou": float(np.mean(ious)),
                "loc": float(np.mean(loc)) if loc else float("nan"), "stats": stats}

@@ -144,7 +144,7 @@ class PosePipeline:
                 timings["segmentation"] = time.perf_counter() - t
                 return done("object not found: the given mask is empty", T_cam_obj=None, T_init=None)
         else:
-            loc = self.locator.locate(image)
+            loc = self.locator.locate(image, K)
             if self.locator.can_segment() and loc.bbox is None:
                 timings["segmentation"] = time.perf_counter() - t
                 notes.append(loc.note)

@@ -72,12 +72,13 @@ class QueryLocator:
         """Whether a learned segmenter is available (:meth:`segment_crop` works)."""
         return self.segmenter is not None
 
-    def locate(self, image: np.ndarray) -> Localisation:
-        """Box of the object in a full image (without a given mask)."""
+    def locate(self, image: np.ndarray, K: np.ndarray | None = None) -> Localisation:
+        """Box of the object in a full image (without a given mask); ``K``: the image's (3, 3)
+        intrinsics, which tell a full camera frame from a crop."""
         if self.segmenter is None:
             why = self.unavailable or ("no mask given" if self.name == "dataset" else "segmentation disabled")
             return Localisation(None, None, 0.0, f"{why}: the whole image is used, without a mask")
-        bbox, score, prob = self.segmenter.localize_map(image)
+        bbox, score, prob = self.segmenter.localize_map(image, K)
         if score <= 0.0:
             return Localisation(None, None, 0.0, "learned segmenter: object not found in the image")
         return Localisation(bbox, None, float(score), f"learned segmenter: localised with score {score:.2f}", prob)

@@ -659,15 +659,89 @@ class _RedIsObject:
 
 def test_localisation_verifies_its_candidates_on_their_crops():
     """A large faint decoy outweighs a small sure object at the coarse pass; with candidates=3
-    the crops are segmented again and the object, whose crop mask is surer, wins."""
+    (in a frame that counts as a full one) the crops are segmented again and the object, whose
+    crop mask is surer, wins."""
     frame = np.zeros((240, 320, 3), np.uint8)
     frame[20:140, 20:140, 0] = 195  # decoy: probability 0.76, mass 120^2 * 0.76
     frame[160:210, 230:280, 0] = 255  # object: probability 1.0, mass 50^2
     boxes = {}
     for k in (1, 3):
-        seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(320,), candidates=k, prior_weight=0.0))
+        seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(320,), candidates=k, prior_weight=0.0,
+                                                      candidates_max_side=1.0))
         seg.model = _RedIsObject()
         boxes[k], score, _ = seg.localize_map(frame)
         assert score > 0.7
     assert 10 <= boxes[1][0] <= 30 and 130 <= boxes[1][2] <= 150  # the decoy
     assert 220 <= boxes[3][0] <= 240 and 270 <= boxes[3][2] <= 290 and 150 <= boxes[3][1] <= 170  # the object
+
+
+def test_localisation_tries_candidates_only_in_a_full_frame():
+    """Where the strongest detection fills much of the image (a crop of the object), it is the
+    object and the other candidates are not tried; ``candidates_max_side=1`` tries them always."""
+    frame = np.zeros((240, 320, 3), np.uint8)
+    frame[20:200, 20:200, 0] = 195  # strongest detection, 180 / 320 = 0.56 of the longer side
+    frame[170:220, 250:300, 0] = 255  # a small sure blob beside it
+    found = {}
+    for gate in (0.45, 1.0):
+        seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(320,), candidates=3,
+                                                      prior_weight=0.0, candidates_max_side=gate))
+        seg.model = _RedIsObject()
+        kept, full_frame = seg.detections(frame)
+        assert full_frame == (gate == 1.0)
+        assert len(kept) == (2 if full_frame else 1)
+        found[gate], _, _ = seg.localize_map(frame)
+    assert found[0.45][0] <= 30 and found[0.45][2] >= 190  # the large detection
+    assert found[1.0][0] >= 240  # the surer small blob, tried as a candidate
+
+
+def test_localisation_with_one_candidate_ignores_the_gate():
+    """``candidates=1`` refines the strongest detection whatever the frame (the earlier default)."""
+    frame = np.zeros((240, 320, 3), np.uint8)
+    frame[20:140, 20:140, 0] = 195
+    frame[160:210, 230:280, 0] = 255
+    boxes = []
+    for gate in (0.0, 0.45, 1.0):
+        seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(320,), candidates=1,
+                                                      prior_weight=0.0, candidates_max_side=gate))
+        seg.model = _RedIsObject()
+        boxes.append(seg.localize_map(frame)[0])
+    assert boxes[0] == boxes[1] == boxes[2] and boxes[0][0] <= 30
+
+
+def test_reference_zoom_from_the_record_meta():
+    from types import SimpleNamespace
+
+    from pgpose.correspondences.learned.segmenter import image_zoom, reference_zoom
+
+    K = np.array([[300.0, 0, 128], [0, 310.0, 128], [0, 0, 1]])
+    assert image_zoom(K, (256, 200)) == pytest.approx(305.0 / 256)
+    rec = SimpleNamespace(meta=SimpleNamespace(intrinsics=K, info={"image_size": [256, 256]}))
+    assert reference_zoom(rec) == pytest.approx(305.0 / 256)
+    for info in ({}, {"image_size": [0, 256]}, {"image_size": "256"}, {"image_size": ["a", 2]}):
+        assert reference_zoom(SimpleNamespace(meta=SimpleNamespace(intrinsics=K, info=info))) is None
+    assert reference_zoom(SimpleNamespace(meta=SimpleNamespace(intrinsics=None, info={"image_size": [256, 256]}))) is None
+
+
+def test_a_wide_frame_tries_candidates_whatever_its_strongest_detection():
+    """A frame whose K sees the object far smaller than the reference frames do is a full frame
+    even where a large patch of clutter is its strongest detection; a crop's K, or no K, leaves
+    the detection's size to tell."""
+    frame = np.zeros((240, 320, 3), np.uint8)
+    frame[20:200, 20:200, 0] = 195  # a large faint patch, 0.56 of the longer side
+    frame[170:220, 250:300, 0] = 255  # the object: small and sure
+    seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(320,), candidates=3, prior_weight=0.0))
+    seg.model = _RedIsObject()
+    seg.reference_zoom = 1.2  # reference crops: f / longer side
+    crop_K = np.array([[1.1 * 320, 0, 160], [0, 1.1 * 320, 120], [0, 0, 1]])
+    wide_K = np.array([[0.4 * 320, 0, 160], [0, 0.4 * 320, 120], [0, 0, 1]])
+    assert seg.is_full_frame((320, 240), wide_K, (20, 20, 200, 200))
+    assert not seg.is_full_frame((320, 240), crop_K, (20, 20, 200, 200))
+    assert not seg.is_full_frame((320, 240), None, (20, 20, 200, 200))
+    assert seg.is_full_frame((320, 240), crop_K, (20, 20, 80, 80))  # small strongest detection
+    assert seg.is_full_frame((320, 240), crop_K, None)  # nothing found
+    assert seg.localize_map(frame, wide_K)[0][0] >= 240  # the sure object wins its crop check
+    assert seg.localize_map(frame, crop_K)[0][0] <= 30  # a crop: the strongest detection
+    seg.reference_zoom = None  # a record without its reference camera: only the detection tells
+    assert not seg.is_full_frame((320, 240), wide_K, (20, 20, 200, 200))
+    with pytest.raises(ConfigError, match="candidates_max_zoom"):
+        LearnedSegmenterConfig(candidates_max_zoom=-1.0).check()

@@ -48,6 +48,23 @@ def test_crop_and_full_frame_give_the_same_pose(toy_record, frame) -> None:
     assert x0 <= bb[0] and y0 <= bb[1] and x1 >= bb[2] and y1 >= bb[3]
 
 
+def test_the_locator_gets_the_images_K(toy_record, frame) -> None:
+    """Without a mask the query's K goes to the localisation (it tells a full frame from a crop)."""
+    from pgpose.pose.query import Localisation
+
+    img, mask, K, _ = frame
+    pipe = PosePipeline(toy_record, "pgs+retrieval+none", query_segmenter="dataset")
+    seen = []
+
+    def locate(image, K_given=None):
+        seen.append(K_given)
+        return Localisation(mask_bbox(mask), None, 1.0, "stand-in")
+
+    pipe.locator.locate = locate
+    pipe.estimate(img, K)
+    assert len(seen) == 1 and np.array_equal(seen[0], K)
+
+
 def test_an_estimate_does_not_depend_on_the_ones_before(toy_record, frame) -> None:
     """The same image gives the same pose to the bit, whatever the pipeline (or another one on the
     same record) estimated before it."""

@@ -23,9 +23,22 @@ class LearnedSegmenterConfig:
     scales: tuple[int, ...] = cfg_field((128, 256, 384), "longer side (pixels) of the full frame fed to the network")
     margin: float = cfg_field(1.25, "crop side around the coarse detection, as a multiple of its larger side")
     min_score: float = cfg_field(0.5, "a coarse detection needs this mean object probability")
-    candidates: int = cfg_field(1, "coarse detections (the components with the most probability mass, over all "
-                                   "scales, one per place) whose crops are segmented again; the one whose crop "
-                                   "mask scores highest is the object (1: the strongest detection alone)")
+    candidates: int = cfg_field(3, "coarse detections (the components with the most probability mass, over all "
+                                   "scales, one per place) whose crops are segmented again where the image is a "
+                                   "full frame (candidates_max_zoom, candidates_max_side); the one whose crop mask "
+                                   "scores highest is the object (1: the strongest detection alone)")
+    candidates_max_zoom: float = cfg_field(0.5, "the image counts as a full frame, where more than one candidate is "
+                                                "tried, when its focal length per pixel of its longer side is below "
+                                                "this share of the reference frames' (the object then spans that "
+                                                "much less of it than of them; the synthetic test crops 0.64-1.60, "
+                                                "their 960x720 full frames 0.29-0.41; needs K and the record's "
+                                                "reference camera; 0: never)")
+    candidates_max_side: float = cfg_field(0.3, "the image counts as a full frame too when the strongest detection's "
+                                                "box spans less than this share of its longer side (on the synthetic "
+                                                "test crops 0.38-0.98, an occluded bottle the least; the object in "
+                                                "their full frames 0.19-0.37; 1: always, 0: never); on a crop the "
+                                                "object fills, the strongest detection is the object, and the others "
+                                                "only cost (a surer part of it, or a patch beside it, can win)")
     grabcut: bool = cfg_field(True, "sharpen crop masks with GrabCut seeded by the probabilities "
                                     "(demo objects: mean mask IoU 0.67 -> 0.78)")
     grabcut_fg: float = cfg_field(0.95, "GrabCut seed: probabilities at or above this are certain object")
@@ -51,6 +64,9 @@ class LearnedSegmenterConfig:
 
     def check(self) -> None:
         """Raise :class:`ConfigError` for values that cannot work."""
+        if self.candidates_max_zoom < 0.0 or not 0.0 <= self.candidates_max_side <= 1.0:
+            raise ConfigError(f"learned query segmenter: need candidates_max_zoom >= 0 and candidates_max_side in "
+                              f"[0, 1], got {self.candidates_max_zoom} and {self.candidates_max_side}")
         if not 0.0 <= self.prior_weight <= 1.0:
             raise ConfigError(f"learned query segmenter: prior_weight must be in [0, 1], got {self.prior_weight}")
         if not 0.0 <= self.grabcut_bg < self.grabcut_fg <= 1.0:
@@ -84,6 +100,28 @@ def _components(binary: np.ndarray, prob: np.ndarray, k: int) -> list[tuple[np.n
     return out
 
 
+def image_zoom(K: np.ndarray, size: tuple[int, int]) -> float:
+    """Mean focal length of ``K`` (3, 3) per pixel of the longer side of an image of ``size``
+    (w, h): how large a given object at a given distance appears in it, as a share of the image."""
+    K = np.asarray(K, np.float64)
+    return float((K[0, 0] + K[1, 1]) / 2.0 / max(size))
+
+
+def reference_zoom(record: Any) -> float | None:
+    """:func:`image_zoom` of a record's reference frames, or None where ``meta.json`` lacks their
+    K or size."""
+    meta = getattr(record, "meta", None)
+    size = (getattr(meta, "info", None) or {}).get("image_size")
+    K = getattr(meta, "intrinsics", None)
+    try:
+        w, h = (int(v) for v in size)
+    except (TypeError, ValueError):
+        return None
+    if K is None or min(w, h) <= 0:
+        return None
+    return image_zoom(K, (w, h))
+
+
 def _box_iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
     iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
@@ -112,14 +150,17 @@ class LearnedSegmenter:
         self.cfg = cfg or LearnedSegmenterConfig()
         self.cfg.check()
         self.model: CorrNetModel | None = None
+        self.reference_zoom: float | None = None
 
     def attach(self, record: Any) -> None:
-        """Load the record's CorrNet.
+        """Load the record's CorrNet, and note its reference frames' zoom (focal length per pixel
+        of the longer side) where the record has their K and size.
 
         Raises:
             RecordError: the record was built without the correspondence network.
         """
         self.model = CorrNetModel.from_record(record)
+        self.reference_zoom = reference_zoom(record)
 
     def _model(self) -> CorrNetModel:
         if self.model is None:
@@ -199,18 +240,22 @@ class LearnedSegmenter:
                                   ring=int(round(2 * s)), min_agreement=cfg.grabcut_agreement)
         return cv2.resize(mask2.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA) > 0.5
 
-    def localize(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
+    def localize(self, image: np.ndarray, K: np.ndarray | None = None) -> tuple[tuple[float, float, float, float], float]:
         """Bounding box of the object in a full camera frame (see :meth:`localize_map`)."""
-        bbox, score, _ = self.localize_map(image)
+        bbox, score, _ = self.localize_map(image, K)
         return bbox, score
 
-    def localize_map(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float, np.ndarray | None]:
+    def localize_map(self, image: np.ndarray, K: np.ndarray | None = None,
+                     ) -> tuple[tuple[float, float, float, float], float, np.ndarray | None]:
         """Bounding box of the object in a full camera frame.
 
         The network runs on the downscaled frame at each of ``cfg.scales``; the connected
         component with the most probability mass (over all scales) gives a coarse box, and the
         square crop around it is segmented again at the network's resolution for the final box,
-        with that scale's probabilities blended in (``cfg.prior_weight``). A crop that tight
+        with that scale's probabilities blended in (``cfg.prior_weight``). Where the object is
+        small in the frame (a full camera frame, see :meth:`is_full_frame`), the ``cfg.candidates``
+        strongest detections are each segmented so, and the surest crop mask wins: over a
+        cluttered background the strongest detection can be a patch of it. A crop that tight
         frames the object larger than the network's training crops do (the object's box
         filling 50-90 % of the side), and on such crops the mask can collapse to a part of the
         object (an occluded bottle: only its base), where the coarser pass saw the whole; the
@@ -218,6 +263,7 @@ class LearnedSegmenter:
 
         Args:
             image: (H, W, 3) uint8 RGB frame.
+            K: (3, 3) intrinsics of ``image``, when known (tells a full frame from a crop).
 
         Returns:
             ``((x0, y0, x1, y1), score, prob)``: the box in the frame's pixel coordinates (edges,
@@ -225,34 +271,83 @@ class LearnedSegmenter:
             (H, W) float32 object probabilities of the scale that found it (None when nothing was).
         """
         image = _check_image(image, "LearnedSegmenter.localize")
+        H, W = image.shape[:2]
+        kept, full_frame = self.detections(image, K)
+        if not kept:
+            return (0.0, 0.0, float(W), float(H)), 0.0, None
+        best = None
+        for _, box, prob in kept[:max(1, self.cfg.candidates) if full_frame else 1]:
+            out = self._refine_box(image, box, prob)
+            if best is None or out[1] > best[1]:
+                best = out
+        return best
+
+    def is_full_frame(self, size: tuple[int, int], K: np.ndarray | None, strongest: tuple[float, ...] | None) -> bool:
+        """Whether an image is a full camera frame, in which the object is small and the strongest
+        detection may be clutter, rather than a crop the object fills.
+
+        Either the image's :func:`image_zoom` is below ``cfg.candidates_max_zoom`` times the
+        reference frames' (the object spans that much less of it than of them), or the strongest
+        detection's box spans less than ``cfg.candidates_max_side`` of its longer side, or there
+        is none.
+
+        Args:
+            size: (w, h) of the image.
+            K: (3, 3) intrinsics of the image, or None (then only the detection tells).
+            strongest: the strongest detection's ``(x0, y0, x1, y1)``, or None.
+        """
+        if strongest is None:
+            return True
+        if K is not None and self.reference_zoom and image_zoom(K, size) < self.cfg.candidates_max_zoom * self.reference_zoom:
+            return True
+        x0, y0, x1, y1 = strongest
+        return max(x1 - x0, y1 - y0) / max(size) < self.cfg.candidates_max_side
+
+    def detections(self, image: np.ndarray, K: np.ndarray | None = None,
+                   ) -> tuple[list[tuple[float, tuple[float, float, float, float], np.ndarray]], bool]:
+        """Coarse detections in a frame, strongest first, one per place, and whether the frame is
+        a full one (the object small in it) rather than a crop the object fills.
+
+        At each of ``cfg.scales`` the ``cfg.candidates`` connected components of the thresholded
+        probabilities with the most mass, those whose mean probability reaches ``cfg.min_score``;
+        over all scales, sorted by mass times mean probability, and of the boxes that overlap
+        (IoU >= 0.5) the strongest alone. In a full frame (:meth:`is_full_frame`, the strongest
+        of the scales' first components telling by its size) all are kept; on a crop only the
+        scales' first components, as with one candidate.
+
+        Args:
+            image: (H, W, 3) uint8 RGB frame.
+            K: (3, 3) intrinsics of ``image``, when known.
+
+        Returns:
+            ``[(strength, (x0, y0, x1, y1), prob), ...]``, each detection's box in the frame's
+            pixels and the (h, w) object probabilities of the scale that found it; and the
+            full-frame flag.
+        """
         model = self._model()
         H, W = image.shape[:2]
-        found: list[tuple[float, tuple[float, float, float, float], np.ndarray]] = []
+        found: list[tuple[float, tuple[float, float, float, float], np.ndarray, int]] = []
         for side in self.cfg.scales:
             s = side / max(H, W)
             w = max(DIVISOR, int(round(W * s / DIVISOR)) * DIVISOR)
             h = max(DIVISOR, int(round(H * s / DIVISOR)) * DIVISOR)
             pred = model.predict(image, (w, h))
             gx, gy = W / pred.prob.shape[1], H / pred.prob.shape[0]
-            for comp, mass, score in _components(pred.prob > self.cfg.threshold, pred.prob, self.cfg.candidates):
+            for rank, (comp, mass, score) in enumerate(_components(pred.prob > self.cfg.threshold, pred.prob,
+                                                                   max(1, self.cfg.candidates))):
                 if score < self.cfg.min_score:
                     continue
                 ii, jj = np.nonzero(comp)
                 box = (jj.min() * gx, ii.min() * gy, (jj.max() + 1) * gx, (ii.max() + 1) * gy)
-                found.append((mass * gx * gy * score, box, pred.prob))
-        if not found:
-            return (0.0, 0.0, float(W), float(H)), 0.0, None
+                found.append((mass * gx * gy * score, box, pred.prob, rank))
         found.sort(key=lambda c: -c[0])  # stable: a tie keeps the coarser scale first
+        first = [c for c in found if c[3] == 0]
+        full_frame = self.is_full_frame((W, H), K, first[0][1] if first else None)
         kept: list[tuple[float, tuple[float, float, float, float], np.ndarray]] = []
-        for c in found:  # one candidate per place: the strongest of the boxes that overlap
+        for c in found if full_frame else first:  # one per place: the strongest of the boxes that overlap
             if all(_box_iou(c[1], k[1]) < 0.5 for k in kept):
-                kept.append(c)
-        best = None
-        for _, box, prob in kept[:self.cfg.candidates]:
-            out = self._refine_box(image, box, prob)
-            if best is None or out[1] > best[1]:
-                best = out
-        return best
+                kept.append(c[:3])
+        return kept, full_frame
 
     def _refine_box(self, image: np.ndarray, box: tuple[float, float, float, float], prob: np.ndarray,
                     ) -> tuple[tuple[float, float, float, float], float, np.ndarray]:
