@@ -27,12 +27,12 @@ class LearnedSegmenterConfig:
                                    "scales, one per place) whose crops are segmented again where the image is a "
                                    "full frame (candidates_max_zoom, candidates_max_side); the one whose crop mask "
                                    "scores highest is the object (1: the strongest detection alone)")
-    candidates_max_zoom: float = cfg_field(0.5, "the image counts as a full frame, where more than one candidate is "
-                                                "tried, when its focal length per pixel of its longer side is below "
-                                                "this share of the reference frames' (the object then spans that "
-                                                "much less of it than of them; the synthetic test crops 0.64-1.60, "
-                                                "their 960x720 full frames 0.29-0.41; needs K and the record's "
-                                                "reference camera; 0: never)")
+    candidates_max_zoom: float = cfg_field(0.55, "the image counts as a full frame, where more than one candidate "
+                                                 "is tried, when its focal length per pixel of its longer side is "
+                                                 "below this share of the reference frames' (meta.json's K and image "
+                                                 "size: the object then spans that much less of it than of them; "
+                                                 "the synthetic test crops 0.64-1.61, their 960x720 full frames "
+                                                 "0.30-0.44; needs K and the record's reference camera; 0: never)")
     candidates_max_side: float = cfg_field(0.3, "the image counts as a full frame too when the strongest detection's "
                                                 "box spans less than this share of its longer side (on the synthetic "
                                                 "test crops 0.38-0.98, an occluded bottle the least; the object in "
