@@ -61,7 +61,7 @@ def records(
                 err_console.print(f"removed {name}/{k}")
         return
     recs = [r for r in st.list() if object_ in (None, r.object_name)]
-    pending = [b for b in st.unfinished() if object_ in (None, b.object_name)]
+    pending = st.unfinished(object_)
     if json_:
         typer.echo(json.dumps({
             "store": str(st.root),
@@ -99,8 +99,7 @@ def records(
         for col in ("object", "key", "state", "checkpoints", "last saved (UTC)", "size"):
             table.add_column(col, no_wrap=col not in ("checkpoints", "state"))
         for b in pending:
-            state = "interrupted" if b.running_pid is None else \
-                f"[yellow]running (pid {b.running_pid if b.running_pid >= 0 else '?'})[/]"
+            state = "interrupted" if b.running_pid is None else f"[yellow]running (pid {b.running_pid})[/]"
             table.add_row(b.object_name, b.key, state, ", ".join(b.stages), _when(b.modified), _size(b.size_bytes))
         console.print(table)
     total = sum(r.size_bytes for r in recs) + sum(b.size_bytes for b in pending)

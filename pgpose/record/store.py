@@ -102,8 +102,8 @@ class UnfinishedBuild:
         stages: the names of the saved checkpoints (``pgpose build`` run again resumes from them).
         modified: ISO time of the newest checkpoint.
         size_bytes: the checkpoints' size on disk.
-        running_pid: the pid of the process building it now (-1 when unknown), or None when
-            the build was interrupted and nothing runs it.
+        running_pid: the pid of the process building it now, or None when the build was
+            interrupted and nothing runs it.
     """
 
     object_name: str
@@ -242,9 +242,10 @@ class RecordStore:
         except (TypeError, ValueError, AttributeError) as e:  # a field of an unexpected type
             return RecordInfo(obj, key, path, error=f"{path / 'meta.json'}: unexpected content ({e})", size_bytes=size)
 
-    def unfinished(self) -> list[UnfinishedBuild]:
-        """Builds that left checkpoints and no committed record, sorted by object and key; each
-        says whether a process is building it now (``running_pid``) or it was interrupted.
+    def unfinished(self, object_name: str | None = None) -> list[UnfinishedBuild]:
+        """Builds that left checkpoints and no committed record, sorted by object and key (only
+        ``object_name``'s when given); each says whether a process is building it now
+        (``running_pid``) or it was interrupted.
 
         Raises:
             RecordError: the store root is a file.
@@ -255,7 +256,8 @@ class RecordStore:
         out = []
         if not self.root.is_dir():
             return out
-        for folder in sorted(p for p in self.root.iterdir() if p.is_dir() and _SAFE.match(p.name)):
+        for folder in sorted(p for p in self.root.iterdir() if p.is_dir() and _SAFE.match(p.name)
+                             and object_name in (None, p.name)):
             ck_root = folder / CHECKPOINTS
             if not ck_root.is_dir():
                 continue
@@ -267,7 +269,7 @@ class RecordStore:
                         if not is_temporary(f):
                             times.append(f.stat().st_mtime)
                             stages.append(f.stem)
-                if not stages or (folder / ck.name / "meta.json").is_file():
+                if not stages or self.exists(folder.name, ck.name):
                     continue
                 out.append(UnfinishedBuild(folder.name, ck.name, ck, sorted(stages),
                                            datetime.datetime.fromtimestamp(max(times), datetime.timezone.utc).isoformat(),
@@ -358,11 +360,10 @@ class RecordStore:
                 listed), or a build of one of the records is running.
         """
         self._require_folder()
-        unfinished = self.unfinished()
-        pending = [b.key for b in unfinished if b.object_name == object_name]
+        pending = [b.key for b in self.unfinished(object_name)]
         keys = self.keys(object_name)
         if not keys and not pending:
-            known = sorted({*self.objects(), *(b.object_name for b in unfinished)})
+            known = sorted({*self.objects(), *(b.object_name for b in self.unfinished())})
             raise RecordError(self.root, f"no record of {object_name!r} here; objects: {', '.join(known) or 'none'}")
         if key is not None and key not in keys and key not in pending:
             raise RecordError(self.root / object_name, f"no record {key!r} of {object_name!r}; its records: "
