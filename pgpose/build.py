@@ -23,7 +23,7 @@ import dataclasses
 import hashlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,7 @@ from pgpose import config as _config
 from pgpose import registry
 from pgpose.config import cfg_field
 from pgpose.errors import ConfigError, DataError, RecordError
+from pgpose.geometry.camera import image_zoom
 from pgpose.record import Checkpoints, ObjectRecord, RecordMeta, RecordStore
 from pgpose.record.record import pgpose_version, read_meta
 from pgpose.representations.base import Progress
@@ -43,7 +44,7 @@ from pgpose.representations.planes import PlaneSet
 from pgpose.representations.pointcloud import PointCloud
 from pgpose.representations.render_cloud import render_cloud
 from pgpose.representations.views import TrainView, make_views
-from pgpose.types import ObjectData
+from pgpose.types import Frame, ObjectData
 from pgpose.variants import ResolvedVariant, resolve
 
 #: Variant slots the offline build needs.
@@ -286,6 +287,14 @@ def segment_references(obj: ObjectData, variant: ResolvedVariant) -> list[np.nda
     return [np.asarray(seg.segment(f), bool) for f in frames]
 
 
+def median_zoom(frames: Sequence[Frame], masks: Sequence[np.ndarray]) -> float:
+    """Median over the reference frames of their focal length per pixel of the longer image side
+    (:func:`~pgpose.geometry.camera.image_zoom`; each frame's size read off its
+    mask): how large the object appears in them, steadier than any one frame's where the crops
+    (and their K) vary, as OnePose's do."""
+    return float(np.median([image_zoom(f.K, m.shape[1::-1]) for f, m in zip(frames, masks, strict=True)]))
+
+
 def _views_at(obj: ObjectData, masks: list[np.ndarray], size: int) -> list[TrainView]:
     return make_views(obj.reference.frames, masks, size)
 
@@ -443,12 +452,13 @@ def _build_record(obj: ObjectData, resolved: ResolvedVariant, stage_cfgs: dict[s
             "points": len(points),
             "reference_frames": len(obj.reference.frames),
             "image_size": list(ref.image().shape[1::-1]),
+            "reference_zoom": median_zoom(obj.reference.frames, masks),
             "stages": {k: (_config.to_dict(v) if v is not None else None) for k, v in stage_cfgs.items()},
         },
     )
     return store.write(name, key, meta, gaussians, points, planes, extras)
 
 
-__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage",
+__all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage", "median_zoom",
            "check_same_reference", "fit_key",
            "record_key", "reference_digest", "reusable_fit", "stages"]

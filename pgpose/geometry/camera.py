@@ -11,6 +11,7 @@ subtracts ``(x0, y0)`` from the principal point. OpenCV keypoints (integer centr
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from pgpose.errors import ShapeError
@@ -80,3 +81,15 @@ def backproject_depth(depth: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
     if depth.dim() != 2:
         raise ShapeError(f"backproject_depth: expected a depth map of shape (H, W), got {tuple(depth.shape)}")
     return pixel_rays(K, depth.shape[0], depth.shape[1]) * depth[..., None]
+
+
+def image_zoom(K: np.ndarray, size: tuple[int, int]) -> float:
+    """Mean focal length of ``K`` per pixel of the longer side of an image of ``size`` ``(w, h)``:
+    how large a given object at a given distance appears in it, as a share of the image (the same
+    for an image and its resized copy with K scaled alike).
+
+    Shape:
+        K (3, 3) -> float
+    """
+    K = np.asarray(K, np.float64)
+    return float((K[0, 0] + K[1, 1]) / 2.0 / max(size))

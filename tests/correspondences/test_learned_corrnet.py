@@ -711,7 +711,8 @@ def test_localisation_with_one_candidate_ignores_the_gate():
 def test_reference_zoom_from_the_record_meta():
     from types import SimpleNamespace
 
-    from pgpose.correspondences.learned.segmenter import image_zoom, reference_zoom
+    from pgpose.correspondences.learned.segmenter import reference_zoom
+    from pgpose.geometry.camera import image_zoom
 
     K = np.array([[300.0, 0, 128], [0, 310.0, 128], [0, 0, 1]])
     assert image_zoom(K, (256, 200)) == pytest.approx(305.0 / 256)
@@ -720,6 +721,34 @@ def test_reference_zoom_from_the_record_meta():
     for info in ({}, {"image_size": [0, 256]}, {"image_size": "256"}, {"image_size": ["a", 2]}):
         assert reference_zoom(SimpleNamespace(meta=SimpleNamespace(intrinsics=K, info=info))) is None
     assert reference_zoom(SimpleNamespace(meta=SimpleNamespace(intrinsics=None, info={"image_size": [256, 256]}))) is None
+
+
+def test_reference_zoom_prefers_the_build_time_median():
+    from types import SimpleNamespace
+
+    from pgpose.correspondences.learned.segmenter import reference_zoom
+
+    K = np.array([[300.0, 0, 128], [0, 310.0, 128], [0, 0, 1]])  # the first frame's: 305 / 256
+    info = {"image_size": [256, 256], "reference_zoom": 2.5}
+    assert reference_zoom(SimpleNamespace(meta=SimpleNamespace(intrinsics=K, info=info))) == 2.5
+    for bad in (None, 0.0, -1.0, float("nan"), "2.5", True):  # unusable: the first frame's zoom instead
+        info = {"image_size": [256, 256], "reference_zoom": bad}
+        assert reference_zoom(SimpleNamespace(meta=SimpleNamespace(intrinsics=K, info=info))) == pytest.approx(305.0 / 256)
+
+
+def test_median_zoom_reads_each_frames_size_off_its_mask():
+    from types import SimpleNamespace
+
+    from pgpose.build import median_zoom
+
+    def frame(f):
+        return SimpleNamespace(K=np.diag([f, f, 1.0]))
+
+    frames = [frame(200.0), frame(400.0), frame(900.0)]
+    masks = [np.zeros((100, 200), bool), np.zeros((200, 100), bool), np.zeros((300, 300), bool)]
+    assert median_zoom(frames, masks) == pytest.approx(2.0)  # zooms 1, 2, 3
+    with pytest.raises(ValueError):
+        median_zoom(frames, masks[:2])
 
 
 def test_a_wide_frame_tries_candidates_whatever_its_strongest_detection():

@@ -25,6 +25,10 @@ def test_build_writes_a_complete_record(tiny_object, tiny_overrides, tmp_path):
     assert rec.gaussians.num > 0 and len(rec.points) > 0
     # G(0) trained at train_size (40), the planar rounds at planar_train_size (48 <= the 64 px frames)
     assert meta["info"]["fit"]["planar_train_size"] == 48
+    # how large the object appears in the reference frames: the median over them (the gate of full frames)
+    from pgpose.geometry.camera import image_zoom
+    zooms = [image_zoom(f.K, f.image().shape[1::-1]) for f in obj.reference.frames]
+    assert meta["info"]["reference_zoom"] == pytest.approx(float(np.median(zooms)))
     # the points lie on the object: inside its (slightly grown) box
     lo, hi = obj.box3d.min(0), obj.box3d.max(0)
     pad = 0.1 * (hi - lo)

@@ -12,6 +12,7 @@ from pgpose.config import cfg_field
 from pgpose.correspondences.learned.model import CorrNetModel
 from pgpose.correspondences.learned.network import DIVISOR
 from pgpose.errors import ConfigError, PgposeError, ShapeError
+from pgpose.geometry.camera import image_zoom
 from pgpose.segmenters.grabcut import grabcut_refine
 
 
@@ -29,10 +30,11 @@ class LearnedSegmenterConfig:
                                    "scores highest is the object (1: the strongest detection alone)")
     candidates_max_zoom: float = cfg_field(0.55, "the image counts as a full frame, where more than one candidate "
                                                  "is tried, when its focal length per pixel of its longer side is "
-                                                 "below this share of the reference frames' (meta.json's K and image "
-                                                 "size: the object then spans that much less of it than of them; "
-                                                 "the synthetic test crops 0.64-1.61, their 960x720 full frames "
-                                                 "0.30-0.44; needs K and the record's reference camera; 0: never)")
+                                                 "below this share of the reference frames' (their median, meta.json's "
+                                                 "info.reference_zoom: the object then spans that much less of it "
+                                                 "than of them; the synthetic test crops 0.64-1.59, their 960x720 "
+                                                 "full frames 0.29-0.41; needs K and the record's reference camera; "
+                                                 "0: never)")
     candidates_max_side: float = cfg_field(0.3, "the image counts as a full frame too when the strongest detection's "
                                                 "box spans less than this share of its longer side (on the synthetic "
                                                 "test crops 0.38-0.98, an occluded bottle the least; the object in "
@@ -100,18 +102,17 @@ def _components(binary: np.ndarray, prob: np.ndarray, k: int) -> list[tuple[np.n
     return out
 
 
-def image_zoom(K: np.ndarray, size: tuple[int, int]) -> float:
-    """Mean focal length of ``K`` (3, 3) per pixel of the longer side of an image of ``size``
-    (w, h): how large a given object at a given distance appears in it, as a share of the image."""
-    K = np.asarray(K, np.float64)
-    return float((K[0, 0] + K[1, 1]) / 2.0 / max(size))
-
-
 def reference_zoom(record: Any) -> float | None:
-    """:func:`image_zoom` of a record's reference frames, or None where ``meta.json`` lacks their
-    K or size."""
+    """How large the object appears in a record's reference frames: ``meta.json``'s
+    ``info.reference_zoom`` (the median :func:`~pgpose.geometry.camera.image_zoom` over the
+    frames, written at build time), or, in records built before it, the zoom of the first frame's
+    K and size; None where the meta has neither."""
     meta = getattr(record, "meta", None)
-    size = (getattr(meta, "info", None) or {}).get("image_size")
+    info = getattr(meta, "info", None) or {}
+    zoom = info.get("reference_zoom")
+    if isinstance(zoom, (int, float)) and not isinstance(zoom, bool) and np.isfinite(zoom) and zoom > 0:
+        return float(zoom)
+    size = info.get("image_size")
     K = getattr(meta, "intrinsics", None)
     try:
         w, h = (int(v) for v in size)
