@@ -13,11 +13,17 @@ from rich.table import Table
 WORKERS_HELP = "Processes estimating frames in parallel (0: one per CPU core; 1: in this process). Same numbers either way."
 
 
-def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_masks: str, max_frames: int, workers: int):
+#: Help of the --images option.
+IMAGES_HELP = ("crops (the test crops, each with its K) or full (the full camera frames of color_full/ with "
+               "the sequence's intrinsics.txt; learned query masks only).")
+
+
+def _settings(variant: str, set_: list[str], seeds: int, profile: str, query_masks: str, max_frames: int, workers: int,
+              images: str = "crops"):
     from pgpose.eval.runner import EvalSettings
 
     return EvalSettings(variant=variant, overrides=list(set_), seeds=list(range(seeds)), profile=profile,
-                        query_masks=query_masks, max_frames=max_frames, workers=workers)
+                        query_masks=query_masks, max_frames=max_frames, workers=workers, images=images)
 
 
 def print_summary(console: Console, summary: dict, title: str, n_seeds: int) -> None:
@@ -52,6 +58,7 @@ def eval_cmd(
     store: Path = typer.Option(None, "--store", help="Record store folder."),
     query_masks: str = typer.Option("learned", "--query-masks", help="learned (the record's segmenter) or dataset (the test masks)."),
     max_frames: int = typer.Option(0, "--max-frames", min=0, help="At most this many frames per test sequence (0: all)."),
+    images: str = typer.Option("crops", "--images", help=IMAGES_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE (variant slots or build stages)."),
     workers: int = typer.Option(0, "--workers", min=0, help=WORKERS_HELP),
 ) -> None:
@@ -61,11 +68,12 @@ def eval_cmd(
     """
     from pgpose.eval.session import run_eval
 
-    settings = _settings(variant, set_, seeds, profile, query_masks, max_frames, workers)
+    settings = _settings(variant, set_, seeds, profile, query_masks, max_frames, workers, images)
     output_folder(out)
     with stage_progress() as cb:
         res = run_eval(data, settings, open_store(store), out, objects.split(",") if objects else None, cb)
-    print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s))", seeds)
+    where = ", full camera frames" if images == "full" else ""
+    print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s){where})", seeds)
     err_console.print(f"results: {out}/results.{{json,csv,md}}, bop.csv, adds_curve.png, per_object.png")
 
 
@@ -80,6 +88,7 @@ def ablate_cmd(
     store: Path = typer.Option(None, "--store", help="Record store folder (rows sharing a representation share records)."),
     query_masks: str = typer.Option("learned", "--query-masks", help="learned or dataset."),
     max_frames: int = typer.Option(0, "--max-frames", min=0, help="At most this many frames per test sequence (0: all)."),
+    images: str = typer.Option("crops", "--images", help=IMAGES_HELP),
     workers: int = typer.Option(0, "--workers", min=0, help=WORKERS_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override KEY=VALUE for every row (e.g. corrnet.iterations=400)."),
 ) -> None:
@@ -93,7 +102,7 @@ def ablate_cmd(
     output_folder(out)
     with stage_progress() as cb:
         table = run_ablation(data, rows, seeds, profile, open_store(store), out, objects.split(",") if objects else None,
-                             query_masks, max_frames, cb, workers, set_)
+                             query_masks, max_frames, cb, workers, set_, images)
     Console().print(table)
     err_console.print(f"ablation table: {out}/ablation.md (.json, .csv); per-row results in {out}/<variant>/")
 

@@ -34,6 +34,7 @@ def run_ablation(
     progress: Callable[[str, int, int, dict], None] | None = None,
     workers: int = 1,
     overrides: Sequence[str] = (),
+    images: str = "crops",
 ) -> Table:
     """Evaluate every variant (records shared through the store), write ablation.{md,json,csv}.
 
@@ -41,6 +42,7 @@ def run_ablation(
         workers: processes estimating frames in parallel (0: one per CPU core), shared by the rows.
         overrides: ``KEY=VALUE`` overrides applied to every row after the row's own (each key
             must exist in every row's components).
+        images: ``crops`` or ``full`` (see :class:`~pgpose.eval.runner.EvalSettings`).
 
     Returns:
         A rich table of ADD(S)@0.1d (refined; the ``init`` column is the initial pose, ``best
@@ -53,12 +55,13 @@ def run_ablation(
         pool = stack.enter_context(FramePool(n)) if n > 1 else None
         for v in variants:
             settings = EvalSettings(variant=v, overrides=list(overrides), seeds=list(range(seeds)), profile=profile,
-                                    query_masks=query_masks, max_frames=max_frames, workers=n)
+                                    query_masks=query_masks, max_frames=max_frames, workers=n, images=images)
             run = run_eval(root, settings, store, out / v, objects, progress, pool)
             results[v] = {**run["summary"], "median_s/init+refine": pose_seconds(run["rows"])}
     objs = list(next(iter(results.values()))["objects"])
     fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if seeds > 1 else (lambda d: f"{d['mean']:.1f}")
-    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s))",
+    where = ", full camera frames" if images == "full" else ""
+    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s){where})",
                   caption="init: the initial poses' Avg.; best: the refined hypothesis closest to the truth, Avg.; "
                           "s: median seconds per frame, initialiser + refiner")
     table.add_column("variant", no_wrap=True)

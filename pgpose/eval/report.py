@@ -194,6 +194,8 @@ def _settings_line(settings: dict[str, Any]) -> str:
     """The run's profile and its ``--set`` overrides (variant slots and build stages), for the
     top of results.md (the variant name alone does not say what was overridden)."""
     parts = [f"profile {settings['profile']}"] if settings.get("profile") else []
+    if settings.get("images") == "full":
+        parts.append("full camera frames (`color_full/` with `intrinsics.txt`)")
     if settings.get("overrides"):
         parts.append("overrides " + ", ".join(f"`--set {o}`" for o in settings["overrides"]))
     return ("; ".join(parts) + "\n\n") if parts else ""

@@ -25,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from pgpose.errors import ConfigError
+from pgpose.errors import ConfigError, DataError
 from pgpose.eval.metrics import pose_errors
 from pgpose.eval.workers import FrameJob, FramePool, estimate_frame
 from pgpose.record import RecordStore
-from pgpose.types import ObjectData
+from pgpose.types import Frame, ObjectData
+from pgpose.types import Sequence as Sequence_
 
 #: Metrics aggregated as percentages (booleans per frame).
 RATE_KEYS = ("adds_0.1d", "1cm1deg", "3cm3deg", "5cm5deg", "proj2d_5px")
@@ -39,6 +40,10 @@ RATE_KEYS = ("adds_0.1d", "1cm1deg", "3cm3deg", "5cm5deg", "proj2d_5px")
 BEST_TAGS = ("init_best", "refined_best")
 #: Where the query masks come from: the record's learned segmenter or the test sequences' own.
 QUERY_MASKS = ("learned", "dataset")
+#: Which images of the test frames are estimated: the object-centred crops (``color/`` with each
+#: crop's K) or the full camera frames they were cut from (``color_full/`` with the sequence's
+#: ``intrinsics.txt``).
+IMAGES = ("crops", "full")
 
 
 @dataclass
@@ -53,6 +58,9 @@ class EvalSettings:
         query_masks: ``learned`` (the record's segmenter, realistic) or ``dataset`` (the test
             sequences' own masks).
         max_frames: evaluate at most this many frames per test sequence (evenly spaced; 0 = all).
+        images: ``crops`` (the test crops) or ``full`` (the full camera frames, with the
+            sequence's ``intrinsics.txt``; only with learned query masks, since the test
+            sequences' masks are of the crops).
         overlays: overlay pictures written per object and seed (ground truth white, estimate green).
         workers: processes estimating frames in parallel (1: in this process; 0: one per CPU
             core); the numbers do not depend on it.
@@ -64,6 +72,7 @@ class EvalSettings:
     profile: str = "default"
     query_masks: str = "learned"
     max_frames: int = 0
+    images: str = "crops"
     overlays: int = 4
     workers: int = 1
 
@@ -74,6 +83,11 @@ class EvalSettings:
             raise ConfigError(f"evaluation: query masks {self.query_masks!r} unknown; expected one of {list(QUERY_MASKS)}")
         if self.max_frames < 0:
             raise ConfigError(f"evaluation: max_frames must be >= 0 (0: all), got {self.max_frames}")
+        if self.images not in IMAGES:
+            raise ConfigError(f"evaluation: images {self.images!r} unknown; expected one of {list(IMAGES)}")
+        if self.images == "full" and self.query_masks == "dataset":
+            raise ConfigError("evaluation: the test sequences' masks are of the crops, not of the full frames; "
+                              "estimate full frames with --query-masks learned")
 
 
 def model_points(obj: ObjectData, n: int = 2000, seed: int = 0) -> np.ndarray:
@@ -89,6 +103,37 @@ def model_points(obj: ObjectData, n: int = 2000, seed: int = 0) -> np.ndarray:
     b = np.asarray(obj.box3d, dtype=np.float64)
     t = np.linspace(0, 1, 20)[:, None]
     return np.concatenate([b[i] * (1 - t) + b[j] * t for i in range(8) for j in range(i + 1, 8)])
+
+
+def full_frame(seq: Sequence_, frame: Frame) -> Frame:
+    """The full camera frame a test crop was cut from, as a frame of its own: its image
+    (``color_full/``), the sequence's full-frame K (``intrinsics.txt``) and the same pose (a crop
+    changes K, never the camera); no mask or projected box (those are of the crop).
+
+    Raises:
+        DataError: the sequence has no ``intrinsics.txt`` or the frame no full image.
+    """
+    if seq.full_K is None:
+        raise DataError(seq.path / "intrinsics.txt", "missing: the full camera frames' intrinsics are needed to "
+                        "estimate them (--images full); estimate the crops instead (--images crops)")
+    if frame.full_image_path is None:
+        raise DataError(seq.path / "color_full", f"no full camera frame of frame {frame.index} (--images full needs "
+                        "color_full/{index}.png beside every crop)")
+    return Frame(index=frame.index, image_path=frame.full_image_path, K=np.asarray(seq.full_K, np.float64),
+                 T_cam_obj=frame.T_cam_obj)
+
+
+def eval_frames(obj: ObjectData, settings: EvalSettings) -> list[tuple[Sequence_, Frame]]:
+    """The test frames an evaluation estimates, with their sequences: ``settings.max_frames``
+    of each test sequence (:func:`frame_subset`), as crops or as full frames (:func:`full_frame`).
+
+    Raises:
+        DataError: full frames asked for where a sequence lacks them.
+    """
+    frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), settings.max_frames)]
+    if settings.images == "full":
+        frames = [(s, full_frame(s, fr)) for s, fr in frames]
+    return frames
 
 
 def frame_subset(n: int, max_frames: int) -> list[int]:
@@ -143,15 +188,15 @@ def evaluate_object(
     from pgpose.build import apply_profile, build_object
     from pgpose.pose import PosePipeline
 
+    frames = eval_frames(obj, settings)  # a missing full frame is an error before the build, not after it
     t0 = time.perf_counter()
     rec = build_object(obj, settings.variant, store=store, seed=seed, profile=settings.profile,
                        overrides=settings.overrides, progress=progress)
     build_s = time.perf_counter() - t0
     resolved, _ = apply_profile(settings.variant, settings.profile, settings.overrides)
     pts = model_points(obj)
-    frames = [(s, s.frames[i]) for s in obj.tests for i in frame_subset(len(s.frames), settings.max_frames)]
     with_overlay = set(frame_subset(len(frames), settings.overlays)) if overlay_dir is not None and settings.overlays > 0 else set()
-    digest = run_digest(resolved.to_dict(), rec.path.name, settings.query_masks)
+    digest = run_digest(resolved.to_dict(), rec.path.name, settings.query_masks, settings.images)
     keys = [f"{settings.variant}|{obj.name}|{seed}|{seq.name}|{fr.index}|{digest}" for seq, fr in frames]
     # rows of an earlier run are scored again, so one table never mixes two versions of the metrics
     rows: dict[int, dict[str, Any]] = {k: score_row(journal.done[key], pts) for k, key in enumerate(keys)
@@ -193,16 +238,19 @@ def evaluate_object(
                                                    "build_s": build_s, "build_timings": dict(rec.meta.timings)}
 
 
-def run_digest(resolved: dict[str, Any], record_key: str, query_masks: str) -> str:
+def run_digest(resolved: dict[str, Any], record_key: str, query_masks: str, images: str = "crops") -> str:
     """Ten hex digits naming what shapes a frame's estimate, for the journal's keys.
 
     A journal row is reused only by a run with the same resolved variant (every slot's config,
     ``--set`` overrides included), the same record (its key names the profile's stage settings
-    and the seed) and the same query masks, so a run with other settings into the same output
-    folder estimates its frames instead of reporting the earlier run's.
+    and the seed), the same query masks and the same images (crops or full frames), so a run with
+    other settings into the same output folder estimates its frames instead of reporting the
+    earlier run's.
     """
-    blob = json.dumps({"variant": resolved, "record": record_key, "query_masks": query_masks}, sort_keys=True,
-                      default=str)
+    key = {"variant": resolved, "record": record_key, "query_masks": query_masks}
+    if images != "crops":  # the crops' digest as before the choice existed: their journals stay valid
+        key["images"] = images
+    blob = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:10]
 
 

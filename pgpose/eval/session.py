@@ -10,7 +10,7 @@ from typing import Any
 from pgpose.data.onepose import find_objects, folder_object_name, read_object
 from pgpose.errors import DataError
 from pgpose.eval.report import write_eval
-from pgpose.eval.runner import EvalSettings, Journal, evaluate_object, summarize
+from pgpose.eval.runner import EvalSettings, Journal, eval_frames, evaluate_object, summarize
 from pgpose.eval.workers import FramePool, resolve_workers
 from pgpose.record import RecordStore
 
@@ -73,6 +73,8 @@ def run_eval(
     if out.exists() and not out.is_dir():
         raise DataError(out, "the output folder is a file; give --out a folder")
     objs = select_objects(root, objects)
+    for obj in objs:  # every object's frames exist before any build starts
+        eval_frames(obj, settings)
     resolved, _ = apply_profile(settings.variant, settings.profile, settings.overrides)
     journal = Journal(out / "journal.jsonl")
     rows, builds = [], []
@@ -87,7 +89,8 @@ def run_eval(
                 builds.append(b)
     summary = summarize(rows)
     settings_d = {"variant": settings.variant, "overrides": settings.overrides, "seeds": settings.seeds,
-                  "profile": settings.profile, "query_masks": settings.query_masks, "max_frames": settings.max_frames, "overlays": settings.overlays,
+                  "profile": settings.profile, "query_masks": settings.query_masks, "max_frames": settings.max_frames, "images": settings.images,
+                  "overlays": settings.overlays,
                   "workers": workers,
                   "data": str(root)}
     paths = write_eval(out, rows, summary, builds, resolved.to_dict(), settings_d, object_ids(objs))

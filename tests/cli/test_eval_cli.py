@@ -89,3 +89,21 @@ def test_ablation_pose_seconds_is_init_plus_refine():
             {"timings": {"init": 0.4, "refine": 1.0}}, {"timings": {"segmentation": 0.1}}]
     assert pose_seconds(rows) == 1.4  # median of 2.5, 0.3, 1.4; the frame without an initialiser left out
     assert pose_seconds([{"timings": {"segmentation": 0.1}}, {}]) is None
+
+
+def test_eval_and_ablate_take_full_frames(tiny_object, tiny_overrides, tmp_path, capsys):
+    store = str(tmp_path / "store")
+    rc = main(["eval", "--data", str(tiny_object.parent), "--profile", "quick", "--store", store, "--images", "ful",
+               "--out", str(tmp_path / "x"), "--workers", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "'ful' unknown" in err and "Traceback" not in err
+    rc = main(["eval", "--data", str(tiny_object.parent), "--profile", "quick", "--store", store, "--images", "full",
+               "--query-masks", "dataset", "--out", str(tmp_path / "x"), "--workers", "1"])
+    assert rc == 2 and "masks are of the crops" in capsys.readouterr().err
+    out = tmp_path / "ablate"
+    rc = main(["ablate", "--data", str(tiny_object.parent), "--variant", "full", "--profile", "quick", "--store", store,
+               "--images", "full", "--out", str(out), "--workers", "1", *_overrides(tiny_overrides)])
+    assert rc in (0, None)
+    assert "full camera frames" in capsys.readouterr().out
+    res = json.loads((out / "full" / "results.json").read_text())
+    assert res["settings"]["images"] == "full" and all("color_full" in r["image"] for r in res["frames"])
