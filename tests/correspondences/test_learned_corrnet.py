@@ -675,6 +675,38 @@ def test_localisation_verifies_its_candidates_on_their_crops():
     assert 220 <= boxes[3][0] <= 240 and 270 <= boxes[3][2] <= 290 and 150 <= boxes[3][1] <= 170  # the object
 
 
+class _GreenIsObjectWhenFine(_RedIsObject):
+    """As :class:`_RedIsObject`, and green counts as object too where the network sees the frame
+    at 200 px or more: clutter that only the finer scales call object."""
+
+    def predict(self, image, size=None):
+        from types import SimpleNamespace
+
+        w, h = size or (128, 128)
+        small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+        prob = small[..., 0] + (small[..., 1] if w >= 200 else 0.0)
+        return SimpleNamespace(prob=np.clip(prob, 0.0, 1.0))
+
+
+def test_localisation_tries_the_detections_that_hold_across_scales():
+    """Four clutter patches outweigh the object at the fine scale, and the coarse scale does not
+    see them: the three strongest detections are clutter, the strongest across scales is the object."""
+    frame = np.zeros((240, 320, 3), np.uint8)
+    for y, x in ((10, 10), (10, 120), (10, 230), (120, 10)):
+        frame[y:y + 60, x:x + 60, 1] = 230  # clutter: 0.9 at 320 px, nothing at 160 px
+    frame[160:210, 230:280, 0] = 255  # the object: 1.0 at both
+    boxes = {}
+    for cross in (0, 3):
+        seg = LearnedSegmenter(LearnedSegmenterConfig(grabcut=False, scales=(160, 320), candidates=3, prior_weight=0.0,
+                                                      candidates_max_side=1.0, cross_scale_candidates=cross))
+        seg.model = _GreenIsObjectWhenFine()
+        boxes[cross] = seg.localize_map(frame)[0]
+    assert boxes[0][0] < 200 or boxes[0][1] < 100  # a clutter patch
+    assert 220 <= boxes[3][0] <= 240 and 150 <= boxes[3][1] <= 170 and 270 <= boxes[3][2] <= 290  # the object
+    with pytest.raises(ConfigError, match="cross_scale_candidates"):
+        LearnedSegmenter(LearnedSegmenterConfig(cross_scale_candidates=-1))
+
+
 def test_localisation_tries_candidates_only_in_a_full_frame():
     """Where the strongest detection fills much of the image (a crop of the object), it is the
     object and the other candidates are not tried; ``candidates_max_side=1`` tries them always."""

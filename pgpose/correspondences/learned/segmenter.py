@@ -27,7 +27,13 @@ class LearnedSegmenterConfig:
     candidates: int = cfg_field(3, "coarse detections (the components with the most probability mass, over all "
                                    "scales, one per place) whose crops are segmented again where the image is a "
                                    "full frame (candidates_max_zoom, candidates_max_side); the one whose crop mask "
-                                   "scores highest is the object (1: the strongest detection alone)")
+                                   "scores highest is the object (1, with cross_scale_candidates 0: the "
+                                   "strongest detection alone)")
+    cross_scale_candidates: int = cfg_field(3, "in a full frame, also try the detections that hold across scales: "
+                                                   "the strongest by mass times the least mean probability the other "
+                                                   "scales give their pixels (those not among the candidates "
+                                                   "already; clutter the finer scales call object is weak at the "
+                                                   "coarser ones; with more than one scale; 0: none)")
     candidates_max_zoom: float = cfg_field(0.55, "the image counts as a full frame, where more than one candidate "
                                                  "is tried, when its focal length per pixel of its longer side is "
                                                  "below this share of the reference frames' (their median, meta.json's "
@@ -69,6 +75,9 @@ class LearnedSegmenterConfig:
         if self.candidates_max_zoom < 0.0 or not 0.0 <= self.candidates_max_side <= 1.0:
             raise ConfigError(f"learned query segmenter: need candidates_max_zoom >= 0 and candidates_max_side in "
                               f"[0, 1], got {self.candidates_max_zoom} and {self.candidates_max_side}")
+        if self.cross_scale_candidates < 0:
+            raise ConfigError(f"learned query segmenter: cross_scale_candidates must be >= 0, got "
+                              f"{self.cross_scale_candidates}")
         if not 0.0 <= self.prior_weight <= 1.0:
             raise ConfigError(f"learned query segmenter: prior_weight must be in [0, 1], got {self.prior_weight}")
         if not 0.0 <= self.grabcut_bg < self.grabcut_fg <= 1.0:
@@ -121,6 +130,40 @@ def reference_zoom(record: Any) -> float | None:
     if K is None or min(w, h) <= 0:
         return None
     return image_zoom(K, (w, h))
+
+
+@dataclass
+class _Detection:
+    """A coarse detection: a connected component of one scale's thresholded probabilities."""
+
+    strength: float  # probability mass (in frame pixels) times mean probability
+    box: tuple[float, float, float, float]  # in the frame's pixels
+    prob: np.ndarray  # (h, w) probabilities of its scale
+    rank: int  # its place among its scale's components
+    comp: np.ndarray  # (h, w) bool, the component
+    scale: int  # index of its scale
+    cross: float = 0.0  # strength times the least support the other scales give it
+
+    def entry(self) -> tuple[float, tuple[float, float, float, float], np.ndarray]:
+        return self.strength, self.box, self.prob
+
+
+def _least_support(comp: np.ndarray, scale: int, probs: list[np.ndarray]) -> float:
+    """The least, over the other scales, of their mean object probability over ``comp`` (a
+    component of scale ``scale``; each scale's probabilities resized to its grid); 1 with one scale."""
+    h, w = comp.shape
+    support = [float(cv2.resize(p.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)[comp].mean())
+               for i, p in enumerate(probs) if i != scale]
+    return min(support) if support else 1.0
+
+
+def _one_per_place(found: list[_Detection]) -> list[_Detection]:
+    """Of the detections whose boxes overlap (IoU >= 0.5), the first alone."""
+    kept: list[_Detection] = []
+    for c in found:
+        if all(_box_iou(c.box, k.box) < 0.5 for k in kept):
+            kept.append(c)
+    return kept
 
 
 def _box_iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
@@ -255,8 +298,11 @@ class LearnedSegmenter:
         square crop around it is segmented again at the network's resolution for the final box,
         with that scale's probabilities blended in (``cfg.prior_weight``). Where the object is
         small in the frame (a full camera frame, see :meth:`is_full_frame`), the ``cfg.candidates``
-        strongest detections are each segmented so, and the surest crop mask wins: over a
-        cluttered background the strongest detection can be a patch of it. A crop that tight
+        strongest detections, and the ``cfg.cross_scale_candidates`` strongest of those the other
+        scales see too (mass times the least mean probability another scale gives the
+        component's pixels), are each segmented so, and the surest crop mask wins: over a
+        cluttered background the strongest detection can be a patch of it, which the network
+        calls object at one scale and not at another. A crop that tight
         frames the object larger than the network's training crops do (the object's box
         filling 50-90 % of the side), and on such crops the mask can collapse to a part of the
         object (an occluded bottle: only its base), where the coarser pass saw the whole; the
@@ -273,11 +319,12 @@ class LearnedSegmenter:
         """
         image = _check_image(image, "LearnedSegmenter.localize")
         H, W = image.shape[:2]
-        kept, full_frame = self.detections(image, K)
-        if not kept:
+        found, full_frame = self._detect(image, K)
+        if not found:
             return (0.0, 0.0, float(W), float(H)), 0.0, None
         best = None
-        for _, box, prob in kept[:max(1, self.cfg.candidates) if full_frame else 1]:
+        for c in self._tried(found, full_frame):
+            box, prob = c.box, c.prob
             out = self._refine_box(image, box, prob)
             if best is None or out[1] > best[1]:
                 best = out
@@ -309,8 +356,9 @@ class LearnedSegmenter:
         """Coarse detections in a frame, strongest first, one per place, and whether the frame is
         a full one (the object small in it) rather than a crop the object fills.
 
-        At each of ``cfg.scales`` the ``cfg.candidates`` connected components of the thresholded
-        probabilities with the most mass, those whose mean probability reaches ``cfg.min_score``;
+        At each of ``cfg.scales`` the ``cfg.candidates + cfg.cross_scale_candidates`` connected
+        components of the thresholded probabilities with the most mass, those whose mean
+        probability reaches ``cfg.min_score``;
         over all scales, sorted by mass times mean probability, and of the boxes that overlap
         (IoU >= 0.5) the strongest alone. In a full frame (:meth:`is_full_frame`, the strongest
         of the scales' first components telling by its size) all are kept; on a crop only the
@@ -325,30 +373,53 @@ class LearnedSegmenter:
             pixels and the (h, w) object probabilities of the scale that found it; and the
             full-frame flag.
         """
+        found, full_frame = self._detect(image, K)
+        return [c.entry() for c in _one_per_place(found)], full_frame
+
+    def _detect(self, image: np.ndarray, K: np.ndarray | None) -> tuple[list[_Detection], bool]:
+        """Every scale's coarse detections, strongest first (each with its strength across the
+        scales in a full frame), and the full-frame flag; on a crop only the scales' first."""
         model = self._model()
         H, W = image.shape[:2]
-        found: list[tuple[float, tuple[float, float, float, float], np.ndarray, int]] = []
+        found: list[_Detection] = []
+        probs: list[np.ndarray] = []
         for side in self.cfg.scales:
             s = side / max(H, W)
             w = max(DIVISOR, int(round(W * s / DIVISOR)) * DIVISOR)
             h = max(DIVISOR, int(round(H * s / DIVISOR)) * DIVISOR)
             pred = model.predict(image, (w, h))
+            probs.append(pred.prob)
             gx, gy = W / pred.prob.shape[1], H / pred.prob.shape[0]
-            for rank, (comp, mass, score) in enumerate(_components(pred.prob > self.cfg.threshold, pred.prob,
-                                                                   max(1, self.cfg.candidates))):
+            n = max(1, self.cfg.candidates) + self.cfg.cross_scale_candidates
+            for rank, (comp, mass, score) in enumerate(_components(pred.prob > self.cfg.threshold, pred.prob, n)):
                 if score < self.cfg.min_score:
                     continue
                 ii, jj = np.nonzero(comp)
                 box = (jj.min() * gx, ii.min() * gy, (jj.max() + 1) * gx, (ii.max() + 1) * gy)
-                found.append((mass * gx * gy * score, box, pred.prob, rank))
-        found.sort(key=lambda c: -c[0])  # stable: a tie keeps the coarser scale first
-        first = [c for c in found if c[3] == 0]
-        full_frame = self.is_full_frame((W, H), K, first[0][1] if first else None)
-        kept: list[tuple[float, tuple[float, float, float, float], np.ndarray]] = []
-        for c in found if full_frame else first:  # one per place: the strongest of the boxes that overlap
-            if all(_box_iou(c[1], k[1]) < 0.5 for k in kept):
-                kept.append(c[:3])
-        return kept, full_frame
+                found.append(_Detection(mass * gx * gy * score, box, pred.prob, rank, comp, len(probs) - 1))
+        found.sort(key=lambda c: -c.strength)  # stable: a tie keeps the coarser scale first
+        first = [c for c in found if c.rank == 0]
+        full_frame = self.is_full_frame((W, H), K, first[0].box if first else None)
+        if not full_frame:
+            return first, False
+        if self.cfg.cross_scale_candidates > 0:
+            for c in found:
+                c.cross = c.strength * _least_support(c.comp, c.scale, probs)
+        return found, True
+
+    def _tried(self, found: list[_Detection], full_frame: bool) -> list[_Detection]:
+        """The detections whose crops are segmented again: on a crop the strongest; in a full
+        frame the ``cfg.candidates`` strongest, then the ``cfg.cross_scale_candidates`` strongest
+        across scales (with more than one scale) that are not in the same place as one of those."""
+        kept = _one_per_place(found)
+        if not full_frame:
+            return kept[:1]
+        tried = kept[:max(1, self.cfg.candidates)]
+        if self.cfg.cross_scale_candidates > 0 and len(self.cfg.scales) > 1:
+            for c in _one_per_place(sorted(found, key=lambda c: -c.cross))[:self.cfg.cross_scale_candidates]:
+                if all(_box_iou(c.box, t.box) < 0.5 for t in tried):
+                    tried.append(c)
+        return tried
 
     def _refine_box(self, image: np.ndarray, box: tuple[float, float, float, float], prob: np.ndarray,
                     ) -> tuple[tuple[float, float, float, float], float, np.ndarray]:
