@@ -148,13 +148,14 @@ class _Detection:
         return self.strength, self.box, self.prob
 
 
-def _least_support(comp: np.ndarray, scale: int, probs: list[np.ndarray]) -> float:
-    """The least, over the other scales, of their mean object probability over ``comp`` (a
-    component of scale ``scale``; each scale's probabilities resized to its grid); 1 with one scale."""
-    h, w = comp.shape
-    support = [float(cv2.resize(p.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)[comp].mean())
-               for i, p in enumerate(probs) if i != scale]
-    return min(support) if support else 1.0
+def _cross_strengths(found: list[_Detection], probs: list[np.ndarray]) -> None:
+    """Set each detection's ``cross``: its strength times the least, over the other scales, of
+    their mean object probability over its component (each scale's probabilities resized once to
+    the grid of every other scale)."""
+    on_grid = {(i, j): cv2.resize(q.astype(np.float32), probs[i].shape[::-1], interpolation=cv2.INTER_LINEAR)
+               for i in range(len(probs)) for j, q in enumerate(probs) if i != j}
+    for c in found:
+        c.cross = c.strength * min(float(on_grid[c.scale, j][c.comp].mean()) for j in range(len(probs)) if j != c.scale)
 
 
 def _one_per_place(found: list[_Detection]) -> list[_Detection]:
@@ -383,6 +384,7 @@ class LearnedSegmenter:
         H, W = image.shape[:2]
         found: list[_Detection] = []
         probs: list[np.ndarray] = []
+        n = max(1, self.cfg.candidates) + self.cfg.cross_scale_candidates  # components per scale
         for side in self.cfg.scales:
             s = side / max(H, W)
             w = max(DIVISOR, int(round(W * s / DIVISOR)) * DIVISOR)
@@ -390,7 +392,6 @@ class LearnedSegmenter:
             pred = model.predict(image, (w, h))
             probs.append(pred.prob)
             gx, gy = W / pred.prob.shape[1], H / pred.prob.shape[0]
-            n = max(1, self.cfg.candidates) + self.cfg.cross_scale_candidates
             for rank, (comp, mass, score) in enumerate(_components(pred.prob > self.cfg.threshold, pred.prob, n)):
                 if score < self.cfg.min_score:
                     continue
@@ -402,9 +403,8 @@ class LearnedSegmenter:
         full_frame = self.is_full_frame((W, H), K, first[0].box if first else None)
         if not full_frame:
             return first, False
-        if self.cfg.cross_scale_candidates > 0:
-            for c in found:
-                c.cross = c.strength * _least_support(c.comp, c.scale, probs)
+        if self.cfg.cross_scale_candidates > 0 and len(probs) > 1:
+            _cross_strengths(found, probs)
         return found, True
 
     def _tried(self, found: list[_Detection], full_frame: bool) -> list[_Detection]:
