@@ -11,15 +11,22 @@ build time and the peak RSS of the build process (each build runs in its own sub
 
     .venv/bin/python benchmarks/recon.py --objects 3 --profile default
     .venv/bin/python benchmarks/recon.py --objects 2 --shapes box,wedge --frames-ref 48 --seeds 3 --configs vanilla,pgs
+    .venv/bin/python benchmarks/recon.py --objects 2 --shapes box,wedge --configs vanilla,pgs \
+        --set pgs:representation.coplanarity_weight=10
+
+``--set KEY=VALUE`` overrides a field in every build, ``--set CONFIG:KEY=VALUE`` in that config's
+builds only (planar GS's fields, which vanilla lacks), so a changed planar GS is measured against
+vanilla in one run.
 
 With ``--seeds N`` every seed gets its own synthetic objects and builds; the table then gives each
 object over the seeds, each seed's mean and the mean ± std over the seeds (the ratio to vanilla
 taken per seed). Every (seed, object, config) result is kept in ``OUT/runs/``, so an interrupted
 run started again continues where it stopped (a result is reused only for the same data, variant,
 profile, seed, evaluation size, overrides and source code: any change to ``pgpose/`` or this script
-builds again). With ``--data`` the seeds vary the builds only. ``OUT/figures/`` holds one picture
-per (seed, object, config): held-out views beside their renders and the signed planar-depth error,
-to see where on the object the error lies.
+builds again; builds with overrides are kept under their own names, beside those without).
+With ``--data`` the seeds vary the builds only. ``OUT/figures/`` holds one picture per (seed,
+object, config): held-out views beside their renders and the signed planar-depth error, to see
+where on the object the error lies.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import tempfile
 import time
@@ -220,7 +228,43 @@ def summarise(rows: list[dict], configs: list[str]) -> list[dict]:
 
 def _fmt(ms: tuple[float, float], spread: bool, suffix: str = "") -> str:
     m, s = ms
+    if math.isnan(m):
+        return "–"
     return f"{m:.3g}{suffix} ± {s:.2g}{suffix}" if spread else f"{m:.3g}{suffix}"
+
+
+def config_overrides(sets: list[str], configs: list[str]) -> dict[str, list[str]]:
+    """The ``--set`` overrides of each config: ``KEY=VALUE`` applies to every config, ``CONFIG:KEY=VALUE``
+    to that config only (a planar-GS field, say, which vanilla does not have).
+
+    Raises:
+        ValueError: an override without ``=``, or one for a config that is not run.
+    """
+    out: dict[str, list[str]] = {name: [] for name in configs}
+    for ov in sets:
+        key, eq, value = ov.partition("=")
+        if not eq:
+            raise ValueError(f"--set {ov!r}: expected [CONFIG:]KEY=VALUE")
+        target, colon, key = key.rpartition(":")
+        if not colon:
+            for name in configs:
+                out[name].append(ov)
+        elif target in out:
+            out[target].append(f"{key}={value}")
+        else:
+            raise ValueError(f"--set {ov!r}: config {target!r} is not among the configs run ({', '.join(configs)})")
+    return out
+
+
+def run_stem(seed: int, obj: str, config: str, overrides: list[str]) -> str:
+    """File stem of one (seed, object, config) result and figure; builds with overrides get a digest of
+    them, so that runs with and without overrides keep their results side by side in one ``OUT``."""
+    import hashlib
+
+    stem = f"seed{seed}-{obj}-{config}"
+    if overrides:
+        stem += "-" + hashlib.sha256(json.dumps(overrides).encode()).hexdigest()[:8]
+    return stem
 
 
 def source_fingerprint() -> str:
@@ -267,8 +311,9 @@ def main() -> None:
     ap.add_argument("--configs", default=",".join(CONFIGS), help="subset of " + ",".join(CONFIGS))
     ap.add_argument("--data", type=Path, default=None, help="existing synthetic dataset root (else generated per seed)")
     ap.add_argument("--out", type=Path, default=Path("runs/bench-recon"))
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="config override applied to every build (repeatable), e.g. representation.normal_weight=0.1")
+    ap.add_argument("--set", action="append", default=[], metavar="[CONFIG:]KEY=VALUE",
+                    help="config override (repeatable) applied to every build, or with CONFIG: to that config's only, "
+                         "e.g. pgs:representation.coplanarity_weight=10 (vanilla has no such field)")
     ap.add_argument("--one", nargs=2, metavar=("OBJ_DIR", "VARIANT"), help=argparse.SUPPRESS)
     ap.add_argument("--figure", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -288,6 +333,10 @@ def main() -> None:
         ap.error(f"unknown config(s) {', '.join(unknown)}; known: {', '.join(CONFIGS)}")
     if a.seeds < 1:
         ap.error(f"--seeds must be >= 1, got {a.seeds}")
+    try:
+        overrides = config_overrides(a.set, configs)
+    except ValueError as e:
+        ap.error(str(e))
     seeds = list(range(a.seed, a.seed + a.seeds))
     done_dir = a.out / "runs"  # one JSON per (seed, object, config): an interrupted run resumes from them
     done_dir.mkdir(parents=True, exist_ok=True)
@@ -301,8 +350,9 @@ def main() -> None:
         for obj_dir in find_objects(data)[: a.objects]:
             for name in configs:
                 key = {"data": str(Path(data).resolve()), "object": obj_dir.name, "variant": CONFIGS[name],
-                       "profile": a.profile, "seed": seed, "eval_size": a.eval_size, "set": a.set, "code": code}
-                path = done_dir / f"seed{seed}-{obj_dir.name}-{name}.json"
+                       "profile": a.profile, "seed": seed, "eval_size": a.eval_size, "set": overrides[name], "code": code}
+                stem = run_stem(seed, obj_dir.name, name, overrides[name])
+                path = done_dir / f"{stem}.json"
                 saved = json.loads(path.read_text()) if path.exists() else None
                 if saved is not None and saved.get("key") == key:
                     console.print(f"seed {seed}: {obj_dir.name} with {name}: done before ({path})")
@@ -311,13 +361,14 @@ def main() -> None:
                     console.print(f"seed {seed}: building {obj_dir.name} with {name} ...")
                     r = run_json_subprocess([__file__, "--one", str(obj_dir), CONFIGS[name], "--profile", a.profile,
                                              "--seed", str(seed), "--eval-size", str(a.eval_size),
-                                             "--figure", str(a.out / "figures" / f"seed{seed}-{obj_dir.name}-{name}.png"),
-                                             *(f"--set={ov}" for ov in a.set)])
+                                             "--figure", str(a.out / "figures" / f"{stem}.png"),
+                                             *(f"--set={ov}" for ov in overrides[name])])
                     atomic_write_text(path, json.dumps({"key": key, "result": r}, indent=2))
                 rows.append({"seed": seed, "config": name, **r})
     spread = len(seeds) > 1
     title = (f"reconstruction ({a.profile} profile, {a.frames_ref} reference frames, held out every {HOLDOUT_EVERY}th, "
-             f"seed{'s' if spread else ''} {', '.join(map(str, seeds))}{'; mean ± std over the seeds' if spread else ''})")
+             f"seed{'s' if spread else ''} {', '.join(map(str, seeds))}{'; mean ± std over the seeds' if spread else ''}"
+             f"{'; --set ' + ' '.join(a.set) if a.set else ''})")
     table = Table(title=title)
     header = ["object", "config", *COLUMNS, "vs vanilla (depth err)"]
     for c in header:

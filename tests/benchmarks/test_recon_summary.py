@@ -62,3 +62,31 @@ def test_depth_figure_has_a_row_per_view_and_a_legend(recon):
     assert fig.dtype == np.uint8 and fig.ndim == 3
     assert fig.shape[1] == 3 * 192  # reference, render, error
     assert fig.shape[0] == 2 * (192 + 22) + 22  # two views and the legend's line
+
+
+def test_overrides_apply_to_every_config_or_to_the_one_named(recon):
+    out = recon.config_overrides(["representation.iterations=10", "pgs:representation.coplanarity_weight=10"],
+                                 ["vanilla", "pgs"])
+    assert out == {"vanilla": ["representation.iterations=10"],
+                   "pgs": ["representation.iterations=10", "representation.coplanarity_weight=10"]}
+    assert recon.config_overrides(["pgs:x.y=a:b"], ["pgs"]) == {"pgs": ["x.y=a:b"]}  # a colon in the value stays
+
+
+@pytest.mark.parametrize("bad, why", [("representation.iterations", "expected"),
+                                      ("pgs-local-planes:representation.rounds=1", "not among the configs run")])
+def test_a_malformed_override_or_an_unknown_config_is_named(recon, bad, why):
+    with pytest.raises(ValueError, match=why):
+        recon.config_overrides([bad], ["vanilla", "pgs"])
+
+
+def test_builds_with_overrides_keep_their_results_apart(recon):
+    plain = recon.run_stem(0, "0001-box", "pgs", [])
+    assert plain == "seed0-0001-box-pgs"
+    a = recon.run_stem(0, "0001-box", "pgs", ["representation.rounds=1"])
+    b = recon.run_stem(0, "0001-box", "pgs", ["representation.rounds=2"])
+    assert a.startswith(plain + "-") and a != b and a == recon.run_stem(0, "0001-box", "pgs", ["representation.rounds=1"])
+
+
+def test_a_missing_ratio_prints_as_a_dash(recon):
+    assert recon._fmt((float("nan"), 0.0), False, "x") == "–"
+    assert recon._fmt((0.5, 0.1), True, "x") == "0.5x ± 0.1x"
