@@ -115,17 +115,23 @@ def normal_consistency_loss(depth: torch.Tensor, normal: torch.Tensor, alpha: to
     return (1.0 - (n_d * n_g).sum(-1))[sel].mean()
 
 
-def coplanarity_loss(means: torch.Tensor, normals: torch.Tensor, labels: torch.Tensor, plane_normals: torch.Tensor, plane_centroids: torch.Tensor, scale: float, normal_weight: float = 1.0) -> torch.Tensor:
+def coplanarity_loss(means: torch.Tensor, normals: torch.Tensor, labels: torch.Tensor, plane_normals: torch.Tensor,
+                     plane_centroids: torch.Tensor, scale: float, normal_weight: float = 1.0,
+                     align_weights: torch.Tensor | None = None) -> torch.Tensor:
     """``L_plane``: point-to-plane residual of assigned Gaussians plus normal alignment.
 
     ``mean_i ((mu_i - c_P) . n_P / scale)^2 + normal_weight * mean_i (1 - |n_i . n_P|)`` over the
     Gaussians ``i`` with a plane label ``P >= 0``. Distances are divided by ``scale`` (the
-    object diameter) so that the weight does not depend on the object's size.
+    object diameter) so that the weight does not depend on the object's size. With
+    ``align_weights`` the alignment's mean is weighted by them (normalised over the assigned
+    Gaussians, no gradient into them), e.g. by each Gaussian's opacity x area, its share of the
+    rendered surface, rather than uniformly.
 
     Shape:
         - means, normals: (N, 3)
         - labels: (N,) long, -1 for Gaussians on no plane
         - plane_normals, plane_centroids: (P, 3)
+        - align_weights: (N,) non-negative
     """
     sel = labels >= 0
     if not bool(sel.any()):
@@ -134,4 +140,8 @@ def coplanarity_loss(means: torch.Tensor, normals: torch.Tensor, labels: torch.T
     n_p = plane_normals[lab]
     resid = ((means[sel] - plane_centroids[lab]) * n_p).sum(-1) / scale
     align = 1.0 - (F.normalize(normals[sel], dim=-1) * n_p).sum(-1).abs()
-    return (resid**2).mean() + normal_weight * align.mean()
+    if align_weights is None:
+        return (resid**2).mean() + normal_weight * align.mean()
+    w = align_weights[sel].detach()
+    w = w / w.sum().clamp_min(1e-12)
+    return (resid**2).mean() + normal_weight * (w * align).sum()

@@ -69,6 +69,10 @@ class PGSConfig(VanillaConfig):
     coplanarity_weight: float = cfg_field(1.0, "lambda_plane: weight of the coplanarity regularisation (0 disables it; "
                                                     "strong enough to move hull-placed faces onto their planes)")
     plane_normal_weight: float = cfg_field(1.0, "weight of the normal-alignment part inside L_plane")
+    footprint_alignment: bool = cfg_field(
+        False, "L_plane's normal alignment weighs each Gaussian by its opacity x area (its share of the rendered "
+               "surface) instead of uniformly, so the few large opaque discs that render a face follow its plane: "
+               "median depth error 0.72 -> 0.67 of vanilla's, but ablation poses 87.5 -> 84.2 % (see the README)")
     flatten_weight: float = cfg_field(0.1, "weight of the flatness term mean(min scale)/diameter")
     flatten_scale: float = cfg_field(1e-3, "shortest-axis scale after flattening, as a fraction of the diameter")
     assign_distance: float = cfg_field(0.06, "Gaussians within this fraction of the diameter of a plane are assigned to it")
@@ -86,6 +90,13 @@ class PGSConfig(VanillaConfig):
     def view_size(self) -> int:
         """Longer image side of the views ``fit`` needs: the larger of the two training resolutions."""
         return max(self.train_size, self.planar_train_size)
+
+
+def footprints(model: GaussianModel) -> torch.Tensor:
+    """(N,) opacity x area of each Gaussian (the product of its two longest scales): its share of a
+    rendered surface when flattened."""
+    sc = model.scales.sort(dim=1).values
+    return model.opacities.reshape(-1) * sc[:, 1] * sc[:, 2]
 
 
 def fused_cloud(model: GaussianModel, views: Sequence[TrainView], cfg: PGSConfig, diameter: float):
@@ -119,7 +130,9 @@ class PlanarGS:
             loss = cfg.normal_weight * l_norm + cfg.flatten_weight * l_flat
             logs = {"norm": float(l_norm.detach()), "flat": float(l_flat.detach())}
             if cfg.coplanarity_weight > 0 and len(planes) > 0:
-                l_plane = coplanarity_loss(model.means, model.normals(), labels, pn, pc, diameter, cfg.plane_normal_weight)
+                wts = footprints(model) if cfg.footprint_alignment else None
+                l_plane = coplanarity_loss(model.means, model.normals(), labels, pn, pc, diameter, cfg.plane_normal_weight,
+                                           align_weights=wts)
                 loss = loss + cfg.coplanarity_weight * l_plane
                 logs["plane"] = float(l_plane.detach())
             return loss, logs
