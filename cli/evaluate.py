@@ -66,14 +66,15 @@ def eval_cmd(
 
     Interrupting and re-running the same command continues where it stopped.
     """
+    from pgpose.eval.runner import images_label
     from pgpose.eval.session import run_eval
 
     settings = _settings(variant, set_, seeds, profile, query_masks, max_frames, workers, images)
     output_folder(out)
     with stage_progress() as cb:
         res = run_eval(data, settings, open_store(store), out, objects.split(",") if objects else None, cb)
-    where = ", full camera frames" if images == "full" else ""
-    print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s){where})", seeds)
+    print_summary(Console(), res["summary"], f"{variant} ({profile} profile, {seeds} seed(s){images_label(images)})",
+                  seeds)
     err_console.print(f"results: {out}/results.{{json,csv,md}}, bop.csv, adds_curve.png, per_object.png")
 
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from rich.table import Table
 
-from pgpose.eval.runner import EvalSettings
+from pgpose.eval.runner import EvalSettings, images_label
 from pgpose.eval.session import run_eval
 from pgpose.eval.workers import FramePool, resolve_workers
 from pgpose.record import RecordStore
@@ -60,8 +60,7 @@ def run_ablation(
             results[v] = {**run["summary"], "median_s/init+refine": pose_seconds(run["rows"])}
     objs = list(next(iter(results.values()))["objects"])
     fmt = (lambda d: f"{d['mean']:.1f}±{d['std']:.1f}") if seeds > 1 else (lambda d: f"{d['mean']:.1f}")
-    where = ", full camera frames" if images == "full" else ""
-    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s){where})",
+    table = Table(title=f"Ablation, ADD(S)@0.1d % ({profile} profile, {seeds} seed(s){images_label(images)})",
                   caption="init: the initial poses' Avg.; best: the refined hypothesis closest to the truth, Avg.; "
                           "s: median seconds per frame, initialiser + refiner")
     table.add_column("variant", no_wrap=True)

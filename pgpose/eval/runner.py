@@ -46,6 +46,11 @@ QUERY_MASKS = ("learned", "dataset")
 IMAGES = ("crops", "full")
 
 
+def images_label(images: str) -> str:
+    """Suffix of a run's title naming its images: empty for the crops, the default."""
+    return ", full camera frames" if images == "full" else ""
+
+
 @dataclass
 class EvalSettings:
     """What one evaluation run does.
