@@ -65,22 +65,36 @@ def full_record_key(profile: str, overrides: list[str], seed: int = 0) -> str:
     return record_key(*apply_profile("full", profile, list(overrides)), seed)
 
 
-def full_records(store: Any, objects: list[Any], profile: str, overrides: list[str], seed: int = 0) -> str:
-    """The store key of the ``full`` variant's record for ``profile``, ``overrides`` and ``seed``,
-    checked present for every object before any work is done.
+def full_record(store: Any, object_name: str, profile: str, overrides: list[str], seed: int = 0) -> str | None:
+    """The store key of ``object_name``'s record of the ``full`` variant for ``profile``,
+    ``overrides`` and ``seed`` (one built before some of today's config fields existed counts,
+    :func:`pgpose.build.matching_record`), or None."""
+    from pgpose.build import apply_profile, matching_record
 
-    Another key's record (an ablation row, another profile) would answer for another
+    return matching_record(store, object_name, *apply_profile("full", profile, list(overrides)), seed)
+
+
+def full_records(store: Any, objects: list[Any], profile: str, overrides: list[str], seed: int = 0) -> dict[str, str]:
+    """The store key of each object's record of the ``full`` variant for ``profile``,
+    ``overrides`` and ``seed`` (by object name), checked present for every object before any
+    work is done.
+
+    Another configuration's record (an ablation row, another profile) would answer for another
     configuration, so none is taken in its place.
 
     Raises:
         SystemExit: an object lacks the record; the message lists the object's records and the
             ``pgpose build`` command that makes the missing one.
     """
-    key = full_record_key(profile, overrides, seed)
+    keys = {}
     for obj in objects:
-        if not store.exists(obj.name, key):
+        key = full_record(store, obj.name, profile, overrides, seed)
+        if key is None:
             sets = "".join(f" --set {o}" for o in overrides) + (f" --seed {seed}" if seed else "")
-            raise SystemExit(f"{obj.name}: no record of the full variant with the {profile} profile (key {key}) in "
-                             f"{store.root}; its records: {', '.join(store.keys(obj.name)) or 'none'}. Build it with: "
-                             f"pgpose build --data {obj.path} --profile {profile} --store {store.root}{sets}")
-    return key
+            known = store.keys(obj.name) if obj.name in store.objects() else []
+            raise SystemExit(f"{obj.name}: no record of the full variant with the {profile} profile (key "
+                             f"{full_record_key(profile, overrides, seed)}) in {store.root}; its records: "
+                             f"{', '.join(known) or 'none'}. Build it with: pgpose build --data {obj.path} "
+                             f"--profile {profile} --store {store.root}{sets}")
+        keys[obj.name] = key
+    return keys

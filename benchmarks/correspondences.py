@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import full_record_key  # noqa: E402
+from _common import full_record  # noqa: E402
 
 
 def solve_pnp(pts2d: np.ndarray, pts3d: np.ndarray, K: np.ndarray, thresh: float) -> tuple[np.ndarray | None, int]:
@@ -183,8 +183,9 @@ def main() -> None:
         existing = store.keys(obj.name) if obj.name in store.objects() else []
         # retraining needs only the Gaussians: the full record built without the corrnet overrides,
         # else any planar one (never a vanilla record of an ablation row)
-        base = full_record_key(args.profile, [o for o in args.set if not o.startswith("corrnet.")], args.seed)
-        usable = [base] if base in existing else [k for k in existing if k.startswith("pgs-")]
+        base = full_record(store, obj.name, args.profile, [o for o in args.set if not o.startswith("corrnet.")],
+                           args.seed)
+        usable = [base] if base is not None else [k for k in existing if k.startswith("pgs-")]
         if (args.retrain or args.weights) and usable:
             record = store.load(obj.name, usable[0])
             print(f"[{obj.name}] network trained on the Gaussians of record {usable[0]}", flush=True)

@@ -138,7 +138,7 @@ def main() -> None:
             console.print(f"{obj.name}: no model mesh, skipped (the whole silhouette needs it)")
             continue
         objects.append(obj)
-    key = full_records(store, objects, args.profile, args.overrides)
+    keys = full_records(store, objects, args.profile, args.overrides)
     rows: list[dict[str, Any]] = []
     for obj in objects:
         mesh = trimesh.load(obj.model_path, force="mesh")
@@ -152,7 +152,7 @@ def main() -> None:
             given.append({"learned": None, "visible": visible,
                           "whole": whole_silhouette(V, F, fr.K, fr.T_cam_obj, visible.shape)})
         for m in masks:  # one source at a time, on its own copy of the record, in frame order as pgpose eval
-            rec = store.load(obj.name, key)
+            rec = store.load(obj.name, keys[obj.name])
             pipe = PosePipeline(rec, resolved, query_segmenter="learned" if m == "learned" else "dataset")
             for (seq, fr), g in track(list(zip(frames, given, strict=True)),
                                       description=f"{obj.name}: posing with the {m} masks", console=console):

@@ -98,11 +98,11 @@ def main() -> None:
 
     resolved, _ = apply_profile("full", args.profile, args.overrides)
     objects = list(read_dataset(args.data))
-    key = full_records(store, objects, args.profile, args.overrides)
+    keys = full_records(store, objects, args.profile, args.overrides)
     rows: list[dict[str, Any]] = []
     table_rows = []
     for obj in objects:
-        rec = store.load(obj.name, key)
+        rec = store.load(obj.name, keys[obj.name])
         pipe = PosePipeline(rec, resolved, query_segmenter="dataset")
         if pipe.spin is None:
             Console(stderr=True).print(f"{obj.name}: no spin axis, skipped")

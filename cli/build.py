@@ -26,20 +26,25 @@ def build(
     Interrupted builds (Ctrl-C, a kill) leave no partial record; running the same command
     again continues from the last checkpoint.
     """
-    from pgpose.build import apply_profile, build_object, check_same_reference, record_key
+    from pgpose.build import apply_profile, build_object, check_same_reference, matching_record, record_key
     from pgpose.correspondences.learned.stage import early_stop_note, training_summary
 
     obj = find_object(data, object_name)
     st = open_store(store)
     resolved, stage_cfgs = apply_profile(variant, profile, set_)
     key = record_key(resolved, stage_cfgs, seed)
-    if st.exists(obj.name, key) and not force:
+    found = None if force else matching_record(st, obj.name, resolved, stage_cfgs, seed)
+    if found is not None:
         try:
-            rec = st.load(obj.name, key)  # the files are all there and match their checksums
+            rec = st.load(obj.name, found)  # the files are all there and match their checksums
         except RecordError as e:
             raise RecordError(e.path, f"{e.problem}; rebuild the record with --force") from None
         check_same_reference(rec, obj)
-        err_console.print(f"[green]record exists[/] {st.path_for(obj.name, key)} (use --force to rebuild)")
+        err_console.print(f"[green]record exists[/] {st.path_for(obj.name, found)} (use --force to rebuild)")
+        if found != key:
+            err_console.print(f"  built before some of today's config fields existed (key {found}, today's {key}); "
+                              "they are taken at their defaults, which keep the behaviour from before them",
+                              highlight=False, soft_wrap=True)
         return
     resumed = st.checkpoint_dir(obj.name, key).names()
     if resumed:

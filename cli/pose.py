@@ -111,7 +111,7 @@ def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]
         RecordError: the object has no record (the known objects are listed), or none with the
             variant's representation (a ``no-planar`` pose needs vanilla Gaussians).
     """
-    from pgpose.build import apply_profile, record_key
+    from pgpose.build import apply_profile, matching_record
     from pgpose.record.record import read_meta
     from pgpose.variants import resolve
 
@@ -120,10 +120,10 @@ def select_record(store: Any, name: str, variant: str | None) -> tuple[Any, str]
         return store.load(name), ""  # raises with the list of known objects
     for profile in ("default", "quick"):
         try:
-            key = record_key(*apply_profile(variant or "full", profile))
+            key = matching_record(store, name, *apply_profile(variant or "full", profile))
         except PgposeError:
             continue
-        if key in keys:
+        if key is not None:
             rec = store.load(name, key)
             return rec, f"using the {profile}-profile record of variant {variant or 'full'!r}: {rec.path}"
     if variant is None:

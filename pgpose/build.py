@@ -14,7 +14,9 @@ representation and segmenter configs, the build profile and the stage configs) a
 variants that share a representation reuse one record. A record whose stage configs differ (say
 ``--set corrnet.iterations=2000``) is a new record, but its fit is taken from a record in the
 store that has the same *fit key* (:func:`fit_key`: representation and segmenter configs, seed,
-reference data and pgpose version), so tuning a stage does not fit the Gaussians again.
+reference data and pgpose version), so tuning a stage does not fit the Gaussians again. A record
+built before a config field existed answers for a build that leaves the field at its default
+(:func:`matching_record`).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import torch
 from pgpose import config as _config
 from pgpose import registry
 from pgpose.config import cfg_field
-from pgpose.errors import ConfigError, DataError, RecordError
+from pgpose.errors import ConfigError, DataError, PgposeError, RecordError
 from pgpose.geometry.camera import image_zoom
 from pgpose.record import Checkpoints, ObjectRecord, RecordMeta, RecordStore
 from pgpose.record.record import pgpose_version, read_meta
@@ -45,7 +47,7 @@ from pgpose.representations.pointcloud import PointCloud
 from pgpose.representations.render_cloud import render_cloud
 from pgpose.representations.views import TrainView, make_views
 from pgpose.types import Frame, ObjectData
-from pgpose.variants import ResolvedVariant, resolve
+from pgpose.variants import SLOTS, ResolvedVariant, resolve
 
 #: Variant slots the offline build needs.
 BUILD_SLOTS = ("representation", "segmenter", "rasterizer")
@@ -204,6 +206,59 @@ def record_key(variant: ResolvedVariant, stage_configs: dict[str, Any], seed: in
     return f"{variant.components['representation']}-{digest}{suffix}"
 
 
+def matching_record(store: RecordStore, object_name: str, variant: ResolvedVariant,
+                    stage_configs: dict[str, Any], seed: int = 0) -> str | None:
+    """Key of the committed record of ``object_name`` that a build of ``variant`` with
+    ``stage_configs`` and ``seed`` would make, or None.
+
+    The record under :func:`record_key` where there is one; else the newest record built the
+    same way before some of today's config fields existed: same seed, same representation and
+    segmenter components, and the same representation, segmenter and stage configs once the
+    fields its ``meta.json`` lacks are taken at their defaults. A field added to a config keeps
+    the behaviour from before it at its default (the project's rule for new options), so adding
+    one does not make every store rebuild. Records that cannot be read are skipped.
+    """
+    key = record_key(variant, stage_configs, seed)
+    if store.exists(object_name, key):
+        return key
+    found: list[tuple[str, str]] = []
+    for other in store.keys(object_name):
+        try:
+            meta = read_meta(store.path_for(object_name, other))
+        except RecordError:
+            continue
+        if int(meta.seed) == int(seed) and _same_build(meta, variant, stage_configs):
+            found.append((meta.created, other))
+    return max(found)[1] if found else None
+
+
+def _same_build(meta: RecordMeta, variant: ResolvedVariant, stage_configs: dict[str, Any]) -> bool:
+    """Whether ``meta`` records a build of ``variant``'s representation and segmenter with
+    ``stage_configs``, its missing config fields taken at their defaults (see :func:`matching_record`)."""
+    built = meta.variant if isinstance(meta.variant, dict) else {}
+    comps, cfgs = built.get("components") or {}, built.get("configs") or {}
+    stored_stages = (meta.info or {}).get("stages")
+    if not isinstance(stored_stages, dict) or set(stored_stages) != set(stage_configs):
+        return False
+    try:
+        for slot in ("representation", "segmenter"):
+            if comps.get(slot) != variant.components[slot]:
+                return False
+            cfg = registry.make_config(SLOTS[slot], variant.components[slot], cfgs.get(slot) or {})
+            if (_config.to_dict(cfg) if cfg is not None else {}) != variant.configs[slot]:
+                return False
+        for name, cfg in stage_configs.items():
+            theirs = stored_stages[name]
+            if cfg is None or theirs is None:
+                if cfg is not theirs:
+                    return False
+            elif _config.to_dict(_config.from_dict(type(cfg), theirs)) != _config.to_dict(cfg):
+                return False
+    except (PgposeError, TypeError):
+        return False  # a field that no longer exists, a value of another type: another build
+    return True
+
+
 def fit_key(obj: ObjectData, variant: ResolvedVariant, seed: int) -> str:
     """Hash of everything the fit depends on: the representation and segmenter configs, the
     seed, the reference data (folder, frame count, poses and intrinsics) and the pgpose version.
@@ -331,8 +386,9 @@ def build_object(
     name = obj.name
     key = record_key(resolved, stage_cfgs, seed)
     ref_digest = reference_digest(obj)
-    if store.exists(name, key) and not force:
-        rec = store.load(name, key)
+    found = None if force else matching_record(store, name, resolved, stage_cfgs, seed)
+    if found is not None:
+        rec = store.load(name, found)
         check_same_reference(rec, obj, ref_digest)
         return rec
     with store.build_lock(name, key):
@@ -461,4 +517,4 @@ def _build_record(obj: ObjectData, resolved: ResolvedVariant, stage_cfgs: dict[s
 
 __all__ = ["BuildContext", "PROFILES", "PointsConfig", "apply_profile", "build_object", "build_stage", "median_zoom",
            "check_same_reference", "fit_key",
-           "record_key", "reference_digest", "reusable_fit", "stages"]
+           "matching_record", "record_key", "reference_digest", "reusable_fit", "stages"]

@@ -6,7 +6,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pgpose.build import PROFILES, apply_profile, build_object, fit_key, record_key, reusable_fit
+from pgpose.build import (
+    PROFILES,
+    apply_profile,
+    build_object,
+    fit_key,
+    matching_record,
+    record_key,
+    reusable_fit,
+)
 from pgpose.data.onepose import read_object
 from pgpose.errors import ConfigError
 from pgpose.record import RecordStore
@@ -68,6 +76,69 @@ def test_the_seed_is_part_of_the_record_key(tiny_object, tiny_overrides, tmp_pat
     assert (a.meta.seed, b.meta.seed) == (0, 1) and b.meta.key == f"{a.meta.key}-s1"
     assert b.meta.checksums["gaussians.ply"] != a.meta.checksums["gaussians.ply"]
     assert sorted(store.keys(obj.name)) == sorted([a.meta.key, b.meta.key])
+
+
+def _as_built_before(store, obj_name, key, new_key, drop_repr=(), drop_stage=(), change=None):
+    """Move record ``key`` to ``new_key`` and drop config fields from its meta.json, as a record
+    built before those fields existed looks (its key hashed the fields of then)."""
+    src, dest = store.path_for(obj_name, key), store.path_for(obj_name, new_key)
+    src.rename(dest)
+    meta = json.loads((dest / "meta.json").read_text())
+    meta["key"] = new_key
+    for f in drop_repr:
+        del meta["variant"]["configs"]["representation"][f]
+    for stage, f in drop_stage:
+        del meta["info"]["stages"][stage][f]
+    for f, v in (change or {}).items():
+        meta["variant"]["configs"]["representation"][f] = v
+    (dest / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+
+
+def test_a_record_built_before_a_config_field_existed_is_reused(tiny_object, tiny_overrides, tmp_path, monkeypatch,
+                                                                capsys):
+    """A field added to a config (its default keeping the behaviour from before it) changes the
+    record key, yet the records built before it answer for a build that leaves it at its default:
+    no refit, no second record; a build that sets it, another seed, or a stored field of another
+    value or one that no longer exists is another build."""
+    from pgpose.representations.vanilla import VanillaGS
+
+    obj = read_object(tiny_object)
+    store = RecordStore(tmp_path)
+    over = tiny_overrides("no-planar")
+    a = build_object(obj, "no-planar", store=store, profile="quick", overrides=over)
+    resolved, stage_cfgs = apply_profile("no-planar", "quick", over)
+    key = record_key(resolved, stage_cfgs)
+    assert a.meta.key == key and matching_record(store, obj.name, resolved, stage_cfgs) == key
+    stage = sorted(n for n, c in stage_cfgs.items() if c is not None)[0]
+    stage_field = sorted(a.meta.info["stages"][stage])[0]
+    # as if `hull_vote` and a stage's first field had been added after the record was built
+    _as_built_before(store, obj.name, key, "vanilla-0000000000", drop_repr=["hull_vote"],
+                     drop_stage=[(stage, stage_field)])
+
+    assert matching_record(store, obj.name, resolved, stage_cfgs) == "vanilla-0000000000"
+    assert matching_record(store, obj.name, resolved, stage_cfgs, seed=1) is None
+    monkeypatch.setattr(VanillaGS, "fit", lambda *a, **k: pytest.fail("refitted a record that exists"))
+    b = build_object(obj, "no-planar", store=store, profile="quick", overrides=over)
+    assert b.meta.key == "vanilla-0000000000" and b.meta.checksums == a.meta.checksums
+    assert store.keys(obj.name) == ["vanilla-0000000000"]
+    from pgpose.cli.main import main
+
+    sets = [a for o in over for a in ("--set", o)]
+    assert main(["build", "--data", str(tiny_object), "--store", str(tmp_path), "--profile", "quick",
+                 "--variant", "no-planar", *sets]) == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "record exists" in err and "vanilla-0000000000" in err and f"today's {key}" in err
+    # the new field set away from its default: not the record's build
+    r2, s2 = apply_profile("no-planar", "quick", [*over, "representation.hull_vote=0.5"])
+    assert matching_record(store, obj.name, r2, s2) is None
+
+    # a stored value that differs from today's, or a field today's configs lack
+    _as_built_before(store, obj.name, "vanilla-0000000000", "vanilla-0000000001",
+                     change={"train_size": resolved.configs["representation"]["train_size"] + 8})
+    assert matching_record(store, obj.name, resolved, stage_cfgs) is None
+    _as_built_before(store, obj.name, "vanilla-0000000001", "vanilla-0000000002",
+                     change={"train_size": resolved.configs["representation"]["train_size"], "gone_field": 1})
+    assert matching_record(store, obj.name, resolved, stage_cfgs) is None
 
 
 def test_profile_and_override_errors():
