@@ -4,7 +4,7 @@ For every test crop whose refined pose fails ADD(S)@0.1d in the ``journal.jsonl`
 ``pgpose eval`` run (``--initial``: the initial pose instead; ``--all``: every frame), the
 record's Gaussians are rendered at the true and at the estimated pose and scored against the
 test sequence's own (visible) mask with the pose pipeline's silhouette scorer: silhouette IoU
-and the relit score (the share of the crop's appearance the render cannot explain under any
+and the relit score (also against the learned mask) (the share of the crop's appearance the render cannot explain under any
 directional light; lower is better). The table also gives the learned query mask's IoU with the
 test mask in the pipeline's working crop, how much of the true silhouette an occluder hides,
 and the estimate's distance over the true one, so a failure reads as what it is:
@@ -14,7 +14,10 @@ and the estimate's distance over the true one, so a failure reads as what it is:
 * ``distance``: the estimated distance is off by more than ``--distance`` (a fraction);
 * ``flip``: the rotation is more than 150 degrees off;
 * ``reachable``: the truth's relit score is lower than the estimate's by ``--relit-gap`` or
-  more, so the pipeline's scores would have preferred the truth had its search reached it.
+  more, both scored against the learned mask the pipeline had (the test mask where there is
+  none), so the pipeline's scores would have preferred the truth had its search reached it. A
+  learned mask that takes in background raises every pose's score; the test mask's are in the
+  ``truth_relit`` and ``estimate_relit`` columns.
 
 A contact sheet (``failures.png``) shows each frame's working crop with the learned mask against
 the test mask (red: mask only, blue: test mask only) and the outlines of the true (green) and
@@ -87,7 +90,8 @@ def labels(row: dict[str, Any], hidden: float, mask_iou: float, distance: float,
         out.append("distance")
     if row["rotation_deg"] > 150.0:
         out.append("flip")
-    if row["estimate_relit"] - row["truth_relit"] >= relit_gap:
+    seen = "_learned" if np.isfinite(row.get("truth_relit_learned", float("nan"))) else ""
+    if row[f"estimate_relit{seen}"] - row[f"truth_relit{seen}"] >= relit_gap:
         out.append("reachable")
     return out
 
@@ -217,6 +221,9 @@ def main() -> None:
             true_sil = scorer.silhouette(T_true, crop.K, test.shape)
             est_sil = scorer.silhouette(T_est, crop.K, test.shape) if T_est is not None else None
             truth, est = (pose_scores(scorer, T, crop.K, crop_img, test) for T in (T_true, T_est))
+            nan = {"iou": float("nan"), "relit": float("nan")}
+            seen_true, seen_est = ((pose_scores(scorer, T, crop.K, crop_img, learned) if learned is not None and
+                                    learned.any() else nan) for T in (T_true, T_est))
             result = r.get(pose_key) or {}
             row = {
                 "object": name, "sequence": r["sequence"], "frame": int(r["frame"]),
@@ -227,6 +234,7 @@ def main() -> None:
                 "learned_mask_iou": _iou(learned, test) if learned is not None else float("nan"),
                 "truth_iou": truth["iou"], "truth_relit": truth["relit"],
                 "estimate_iou": est["iou"], "estimate_relit": est["relit"],
+                "truth_relit_learned": seen_true["relit"], "estimate_relit_learned": seen_est["relit"],
                 "from": (r.get("refiner") or {}).get("from") if not args.initial else (r.get("initializer") or {}).get("name"),
                 "passed": bool(result.get("adds_0.1d", False)),
             }
@@ -238,9 +246,10 @@ def main() -> None:
     fmt = lambda v: "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.2f}"  # noqa: E731
     deg = lambda v: f"{v:.0f}" if np.isfinite(v) else "-"  # noqa: E731
     header = ["object", "frame", "ADD(S)/d", "rot.", "dist.", "hidden", "mask IoU", "relit true/est",
-              "IoU true/est", "from", "labels"]
+              "learned: relit true/est", "IoU true/est", "from", "labels"]
     table = [[r["object"], r["frame"], fmt(r["adds_over_d"]), deg(r["rotation_deg"]), fmt(r["distance_ratio"]),
               fmt(r["hidden"]), fmt(r["learned_mask_iou"]), f"{fmt(r['truth_relit'])}/{fmt(r['estimate_relit'])}",
+              f"{fmt(r['truth_relit_learned'])}/{fmt(r['estimate_relit_learned'])}",
               f"{fmt(r['truth_iou'])}/{fmt(r['estimate_iou'])}", r["from"] or "-", ",".join(r["labels"]) or "-"]
              for r in rows]
     what = "every frame" if args.all else "failed initial poses" if args.initial else "failed refined poses"

@@ -30,6 +30,9 @@ def test_each_label_has_its_condition(bench) -> None:
     assert bench.labels(_row(rotation_deg=170.0), *args) == ["flip"]
     assert bench.labels(_row(estimate_relit=0.6), *args) == ["reachable"]
     assert bench.labels(_row(hidden=0.3, estimate_relit=0.6), *args) == ["occluded", "reachable"]
+    # reachable is judged on the learned mask's scores where there are some
+    assert bench.labels(_row(estimate_relit=0.6, truth_relit_learned=0.8, estimate_relit_learned=0.85), *args) == []
+    assert bench.labels(_row(truth_relit_learned=0.2, estimate_relit_learned=0.5), *args) == ["reachable"]
     # a frame without an estimate or a learned mask (NaN) carries none of those labels
     assert bench.labels(_row(learned_mask_iou=float("nan"), distance_ratio=float("nan"),
                              estimate_relit=float("nan")), *args) == []
