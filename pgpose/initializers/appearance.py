@@ -17,6 +17,11 @@ angle. Two maps describe it:
   change of the lighting cancels).
 
 Each map is flattened and L2-normalised, so a dot product is a cosine similarity.
+
+A template's rendered normals also give it a first-order shading model on the canvas
+(:func:`shading_basis`): how much of a query's grey-level variance over the template's
+silhouette some light on those normals explains (:func:`shading_similarity`) does not depend on
+the light, which the grey-level map does.
 """
 
 from __future__ import annotations
@@ -121,6 +126,68 @@ def describe(gray: np.ndarray, mask: np.ndarray, frame: MaskFrame, angles: np.nd
         gv = np.where(inside, gw - (gw[inside].mean() if inside.any() else 0.0), 0.0).ravel()
         grays.append(gv / max(np.linalg.norm(gv), 1e-9))
     return np.asarray(edges, np.float32), np.asarray(masks, np.float32), np.asarray(grays, np.float32)
+
+
+def shading_basis(normal: np.ndarray, mask: np.ndarray, frame: MaskFrame, size: int = 48,
+                  fill: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal basis of a first-order shading model over a view's silhouette on the canvas.
+
+    A Lambertian surface under a distant light, away from shadows, shades as ``a + b . n`` in
+    its normals ``n``; the canvas pixels inside the view's mask span that model with the columns
+    ``1, nx, ny, nz``, orthonormalised (directions the normals do not vary along dropped: a
+    single flat face spans the constant alone).
+
+    Args:
+        normal: (H, W, 3) float camera-frame normals of the view.
+        mask: (H, W) bool silhouette.
+        frame: the mask's :class:`MaskFrame`.
+        size: canvas side (as :func:`describe`).
+        fill: as :func:`describe`.
+
+    Returns:
+        ``(basis (size^2, 4), support (size^2,))``: orthonormal columns, zero outside the
+        support (padded with zero columns where the model has fewer than 4 directions), and the
+        0/1 support on the canvas.
+    """
+    M = canvas_affine(frame, 0.0, size, fill)
+    mw = cv2.warpAffine(mask.astype(np.float32), M, (size, size), flags=cv2.INTER_LINEAR, borderValue=0.0) > 0.5
+    n = np.stack([cv2.warpAffine(np.ascontiguousarray(normal[..., k], np.float32), M, (size, size),
+                                 flags=cv2.INTER_LINEAR, borderValue=0.0) for k in range(3)], axis=-1)
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.where(length > 1e-6, n / np.maximum(length, 1e-6), 0.0)  # unit again where blended with the border
+    support = mw.ravel().astype(np.float32)
+    X = np.concatenate((np.ones((size * size, 1), np.float32), n.reshape(-1, 3)), axis=1) * support[:, None]
+    basis = np.zeros((size * size, 4), np.float32)
+    if support.sum() >= 4:
+        u, sv, _ = np.linalg.svd(X.astype(np.float64), full_matrices=False)
+        keep = sv > 1e-6 * sv[0]
+        basis[:, : int(keep.sum())] = u[:, keep]
+    return basis, support
+
+
+def shading_similarity(grays: np.ndarray, bases: np.ndarray, supports: np.ndarray) -> np.ndarray:
+    """Share of each query canvas's grey-level variance over each template's support that the
+    template's shading model explains beyond a constant (1: a light on its normals reproduces
+    the query there; 0: no better than the mean).
+
+    Args:
+        grays: (A, P) query grey canvases (e.g. :func:`describe`'s grey descriptors).
+        bases: (T, P, 4) :func:`shading_basis` bases.
+        supports: (T, P) their supports.
+
+    Returns:
+        (A, T) float32 in [0, 1].
+    """
+    g = np.asarray(grays, np.float64)
+    T, P, k = bases.shape
+    proj = (g @ bases.transpose(1, 0, 2).reshape(P, T * k)).reshape(len(g), T, k)
+    total = (proj ** 2).sum(axis=2)  # (A, T): the part in the model's span, mean included
+    s = np.asarray(supports, np.float64)
+    count = np.maximum(s.sum(axis=1), 1.0)
+    mean_part = (g @ s.T) ** 2 / count
+    var = (g * g) @ s.T - mean_part
+    out = np.clip((total - mean_part) / np.maximum(var, 1e-12), 0.0, 1.0)
+    return np.where(var > 1e-12, out, 0.0).astype(np.float32)
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:

@@ -19,7 +19,15 @@ import numpy as np
 
 from pgpose.config import cfg_field
 from pgpose.errors import PgposeError
-from pgpose.initializers.appearance import MaskFrame, describe, mask_frame, rot2, to_gray
+from pgpose.initializers.appearance import (
+    MaskFrame,
+    describe,
+    mask_frame,
+    rot2,
+    shading_basis,
+    shading_similarity,
+    to_gray,
+)
 from pgpose.initializers.base import InitResult, check_query
 from pgpose.registry import register
 from pgpose.templates import TemplateSet, load_templates, rotation_between
@@ -38,6 +46,13 @@ class RetrievalConfig:
     mask_weight: float = cfg_field(0.5, "weight of the mask similarity against the edge similarity")
     gray_weight: float = cfg_field(1.0, "weight of the normalised grey-level similarity against the edge similarity")
     radius_percentile: float = cfg_field(98.0, "percentile of mask-pixel distances used as the view's radius")
+    shading_weight: float = cfg_field(0.0, "weight of the shading similarity: the share of the query's grey-level "
+                                           "variance over a template's silhouette that a light on the template's "
+                                           "normals explains (a first-order fit, any direction; see "
+                                           "pgpose.initializers.appearance.shading_basis; 0: off. At 1 on the "
+                                           "default-profile EPYC records, initial / refined ADD(S): ablation "
+                                           "71.7 / 87.5 -> 74.2 / 86.7 %, held-out 65.0 / 83.3 -> 65.0 / 81.7 %; "
+                                           "+0.02 s a retrieval, the wide search's pool of 48 0.16 -> 0.33 s)")
 
 
 @register("initializer", "retrieval", config=RetrievalConfig)
@@ -52,6 +67,8 @@ class RetrievalInitializer:
         self._edges: np.ndarray | None = None
         self._masks: np.ndarray | None = None
         self._grays: np.ndarray | None = None
+        self._bases: np.ndarray | None = None
+        self._supports: np.ndarray | None = None
         self._frames: list[MaskFrame] = []
         self._center = np.zeros(3)
 
@@ -61,7 +78,7 @@ class RetrievalInitializer:
 
     def attach_templates(self, templates: TemplateSet) -> None:
         """Use ``templates`` directly (no record)."""
-        edges, masks, grays, frames, keep = [], [], [], [], []
+        edges, masks, grays, frames, keep, bases, supports = [], [], [], [], [], [], []
         for i in range(len(templates)):
             m = templates.mask[i]
             if m.sum() < 4:
@@ -73,17 +90,26 @@ class RetrievalInitializer:
             grays.append(gg[0])
             frames.append(f)
             keep.append(i)
+            if self.cfg.shading_weight > 0:
+                b, sup = shading_basis(templates.normal[i], m, f, self.cfg.size)
+                bases.append(b)
+                supports.append(sup)
         if not keep:
             raise PgposeError("retrieval: no template shows the object (all rendered masks are empty)")
         self.templates = templates
         self._index = np.asarray(keep)
         self._edges, self._masks, self._grays, self._frames = np.stack(edges), np.stack(masks), np.stack(grays), frames
+        self._bases = np.stack(bases) if bases else None  # (T, P, 4)
+        self._supports = np.stack(supports) if supports else None  # (T, P)
         self._center = templates.center
 
     def _scores(self, gray: np.ndarray, mask: np.ndarray, frame: MaskFrame, angles: np.ndarray) -> np.ndarray:
         e, m, g = describe(gray, mask, frame, angles, self.cfg.size)
-        return (e @ self._edges.T + self.cfg.mask_weight * (m @ self._masks.T)
-                + self.cfg.gray_weight * (g @ self._grays.T))  # (A, T)
+        s = (e @ self._edges.T + self.cfg.mask_weight * (m @ self._masks.T)
+             + self.cfg.gray_weight * (g @ self._grays.T))  # (A, T)
+        if self._bases is not None and self.cfg.shading_weight > 0:
+            s = s + self.cfg.shading_weight * shading_similarity(g, self._bases, self._supports)
+        return s
 
     def initialize(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> InitResult:
         """Initial pose of a query crop.
@@ -120,7 +146,7 @@ class RetrievalInitializer:
             j = int(np.argmax(fs))
             found.append((float(fs[j]), float(fine[j]), int(ti)))
         found.sort(key=lambda f: -f[0])  # stable: ties keep the coarse ranking
-        norm = 1.0 + self.cfg.mask_weight + self.cfg.gray_weight
+        norm = 1.0 + self.cfg.mask_weight + self.cfg.gray_weight + max(self.cfg.shading_weight, 0.0)
         results = [InitResult(self.pose_from_match(ti, angle, frame, K), self.name if k == 0 else f"{self.name}#{k + 1}",
                               score=score / norm, info={"template": int(self._index[ti]),
                                                         "inplane_deg": float(np.rad2deg(angle) % 360.0)})
