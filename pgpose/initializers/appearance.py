@@ -4,14 +4,13 @@ Used by the ``retrieval`` initialiser. An object view is normalised by its mask 
 quantities that do not change when the image rotates: it is centred at the mask's centroid and
 scaled so that a high percentile of the mask pixels' distances to the centroid (the *radius*)
 maps to a fixed fraction of a small square canvas; the canvas may be rotated by an in-plane
-angle. Two maps describe it:
+angle. Three maps describe it:
 
 * the soft mask on the canvas;
 * the doubled-angle gradient orientation field ``(gx^2 - gy^2, 2 gx gy) / |g|`` of the masked
   grey image (background black, as in the templates) after dividing by its mean brightness:
   it ignores the gradient's polarity and the global gain, so a face that turns darker or
-  brighter under other lighting still matches, and the silhouette contributes strongly.
-
+  brighter under other lighting still matches, and the silhouette contributes strongly;
 * the masked grey image itself, made zero-mean and unit-norm inside the mask (it tells apart
   views whose silhouettes agree, e.g. a box turned by 180 degrees, while a global gain or bias
   change of the lighting cancels).
