@@ -46,11 +46,6 @@ from _common import full_records, markdown_table, print_table, write_results  # 
 LABELS = ("occluded", "mask", "distance", "flip", "reachable")
 
 
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    union = int((a | b).sum())
-    return float((a & b).sum()) / union if union else 0.0
-
-
 def pose_scores(scorer: Any, T_cam_obj: np.ndarray | None, K: np.ndarray, image: np.ndarray,
                 mask: np.ndarray) -> dict[str, float]:
     """Silhouette IoU with ``mask`` and relit score of the render at a pose (NaN without one).
@@ -58,10 +53,12 @@ def pose_scores(scorer: Any, T_cam_obj: np.ndarray | None, K: np.ndarray, image:
     Shape:
         T_cam_obj (4, 4) or None, K (3, 3), image (H, W, 3) uint8, mask (H, W) bool
     """
+    from pgpose.segmenters.grabcut import mask_iou
+
     if T_cam_obj is None:
         return {"iou": float("nan"), "relit": float("nan")}
     sil = scorer.silhouette(np.asarray(T_cam_obj, np.float64), K, mask.shape)
-    iou = _iou(sil, mask) if sil is not None else 0.0
+    iou = mask_iou(sil, mask) if sil is not None else 0.0
     return {"iou": iou, "relit": float(scorer.relit(np.asarray(T_cam_obj, np.float64), K, image, mask))}
 
 
@@ -79,12 +76,12 @@ def distance_ratio(T_est: np.ndarray | None, T_true: np.ndarray) -> float:
     return float(np.linalg.norm(np.asarray(T_est)[:3, 3]) / np.linalg.norm(np.asarray(T_true)[:3, 3]))
 
 
-def labels(row: dict[str, Any], hidden: float, mask_iou: float, distance: float, relit_gap: float) -> list[str]:
+def labels(row: dict[str, Any], hidden: float, min_mask_iou: float, distance: float, relit_gap: float) -> list[str]:
     """The :data:`LABELS` a frame's measurements (``row``: one of this benchmark's rows) carry."""
     out = []
     if row["hidden"] > hidden:
         out.append("occluded")
-    if row["learned_mask_iou"] < mask_iou:
+    if row["learned_mask_iou"] < min_mask_iou:
         out.append("mask")
     if abs(row["distance_ratio"] - 1.0) > distance:
         out.append("distance")
@@ -183,6 +180,7 @@ def main() -> None:
     from pgpose.pose import PosePipeline
     from pgpose.pose.crop import cut
     from pgpose.record import RecordStore
+    from pgpose.segmenters.grabcut import mask_iou
 
     selected = read_rows(args.journal, "all" if args.all else "initial" if args.initial else "refined")
     store = RecordStore(args.store)
@@ -214,10 +212,7 @@ def main() -> None:
             crop = pipe.crop_for(K, loc.bbox if loc.bbox is not None else (0.0, 0.0, *map(float, image.shape[1::-1])))
             crop_img = cut(image, crop)
             test = cut((fr.mask() * 255).astype(np.uint8), crop) > 127
-            learned = None
-            if pipe.locator.can_segment():
-                prior = cut(loc.prob, crop) if loc.prob is not None else None
-                learned, _ = pipe.locator.segment_crop(crop_img, prior, pipe._detail(image, K, crop))
+            learned = pipe.segment_working_crop(image, K, loc, crop, crop_img)[0] if pipe.locator.can_segment() else None
             true_sil = scorer.silhouette(T_true, crop.K, test.shape)
             est_sil = scorer.silhouette(T_est, crop.K, test.shape) if T_est is not None else None
             truth, est = (pose_scores(scorer, T, crop.K, crop_img, test) for T in (T_true, T_est))
@@ -231,7 +226,7 @@ def main() -> None:
                 "rotation_deg": float(result.get("re_deg", float("nan"))),  # the evaluation's (symmetry-aware)
                 "distance_ratio": distance_ratio(T_est, T_true),
                 "hidden": hidden_fraction(true_sil, test),
-                "learned_mask_iou": _iou(learned, test) if learned is not None else float("nan"),
+                "learned_mask_iou": mask_iou(learned, test) if learned is not None else float("nan"),
                 "truth_iou": truth["iou"], "truth_relit": truth["relit"],
                 "estimate_iou": est["iou"], "estimate_relit": est["relit"],
                 "truth_relit_learned": seen_true["relit"], "estimate_relit_learned": seen_est["relit"],

@@ -159,8 +159,7 @@ class PosePipeline:
         timings["crop"] = time.perf_counter() - t
         if crop_mask is None and self.locator.can_segment():
             t = time.perf_counter()
-            prior = cut(loc.prob, crop) if loc.prob is not None else None
-            crop_mask, score = self.locator.segment_crop(crop_img, prior, self._detail(image, K, crop))
+            crop_mask, score = self.segment_working_crop(image, K, loc, crop, crop_img)
             timings["segmentation"] += time.perf_counter() - t
             notes.append(f"learned segmenter: crop mask score {score:.2f}")
         if crop_mask is not None and not crop_mask.any():
@@ -194,6 +193,14 @@ class PosePipeline:
             notes.append(f"refiner {ref.name}: {ref.status}")
         return done("ok", T_cam_obj=ref.T_cam_obj, T_init=init.T_cam_obj, initializer=init_info,
                     refiner=ref.summary(), bbox=crop.bbox, quality=quality)
+
+    def segment_working_crop(self, image: np.ndarray, K: np.ndarray, loc: Localisation, crop: Crop,
+                             crop_img: np.ndarray) -> tuple[np.ndarray, float]:
+        """The learned segmenter's ``(mask, score)`` of the working crop ``crop_img``, cut from
+        ``image`` by ``crop``: the localisation's probabilities as its prior, the crop's window
+        at the detail scale for GrabCut (:meth:`~pgpose.pose.query.QueryLocator.segment_crop`)."""
+        prior = cut(loc.prob, crop) if loc.prob is not None else None
+        return self.locator.segment_crop(crop_img, prior, self._detail(image, K, crop))
 
     def _quality(self, image: np.ndarray, K: np.ndarray, mask: np.ndarray | None, ref: Any,
                  relit: float | None = None) -> dict[str, float]:

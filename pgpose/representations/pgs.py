@@ -72,7 +72,8 @@ class PGSConfig(VanillaConfig):
     footprint_alignment: bool = cfg_field(
         False, "L_plane's normal alignment weighs each Gaussian by its opacity x area (its share of the rendered "
                "surface) instead of uniformly, so the few large opaque discs that render a face follow its plane: "
-               "median depth error 0.72 -> 0.67 of vanilla's, but ablation poses 87.5 -> 84.2 % (see the README)")
+               "median depth error 0.72 -> 0.67 of vanilla's, but poses 87.5 -> 84.2 % (ablation) and 83.3 -> "
+               "79.2 % (held-out; see the README)")
     flatten_weight: float = cfg_field(0.1, "weight of the flatness term mean(min scale)/diameter")
     flatten_scale: float = cfg_field(1e-3, "shortest-axis scale after flattening, as a fraction of the diameter")
     assign_distance: float = cfg_field(0.06, "Gaussians within this fraction of the diameter of a plane are assigned to it")
